@@ -1,0 +1,4 @@
+# The CLI. Local mode links core; the network client library arrives with the
+# service (issue 5).
+add_executable(isoslice cli/main.cpp)
+target_link_libraries(isoslice PRIVATE isoslice_core isoslice_warnings)

@@ -1,0 +1,26 @@
+# isoslice_base: meshes, I/O, parallel_for and closed-form fields. No CGAL,
+# so it compiles fast and the light tests link only this.
+add_library(isoslice_base STATIC
+  mesh.cpp
+  parallel.cpp
+  mesh_io.cpp
+  shapes.cpp
+  fields/expression.cpp
+  fields/builtins.cpp
+)
+target_include_directories(isoslice_base PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(isoslice_base PUBLIC Threads::Threads PRIVATE isoslice_warnings)
+
+find_package(OpenMesh REQUIRED)
+target_link_libraries(isoslice_base PRIVATE OpenMeshCore)
+
+# isoslice_core: the isoline algorithms. CGAL stays inside these .cpp files.
+find_package(CGAL REQUIRED)
+add_library(isoslice_core STATIC
+  edge_table.cpp
+  isolines.cpp
+  power_diagram.cpp
+  plm.cpp
+  polyline_io.cpp
+)
+target_link_libraries(isoslice_core PUBLIC isoslice_base PRIVATE CGAL::CGAL isoslice_warnings)

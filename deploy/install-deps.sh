@@ -1,0 +1,40 @@
+#!/bin/sh
+# Installs every Debian 12 package isoslice needs to build, test and run.
+# Works on a bare minimal system: as root it calls apt-get directly,
+# otherwise through sudo. Idempotent; safe to run on every invocation.
+set -eu
+
+PACKAGES="
+  ca-certificates git build-essential cmake ninja-build pkg-config
+  clang libclang-rt-dev
+  libcgal-dev libgmp-dev libmpfr-dev libboost-dev libeigen3-dev
+  libopenmesh-dev
+  libspdlog-dev libfmt-dev libabsl-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  libcairo2-dev
+  libcgal-demo
+"
+
+if [ "$(id -u)" -eq 0 ]; then
+  SUDO=""
+elif command -v sudo >/dev/null 2>&1; then
+  SUDO="sudo"
+else
+  echo "install-deps: need root or sudo to install packages" >&2
+  exit 1
+fi
+
+missing=""
+for p in $PACKAGES; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing="$missing $p"
+  fi
+done
+
+if [ -n "$missing" ]; then
+  echo "install-deps: installing:$missing"
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -q
+  # shellcheck disable=SC2086
+  $SUDO apt-get install -y -q --no-install-recommends $missing
+fi

@@ -1,0 +1,33 @@
+find_package(GTest REQUIRED)
+
+# isoslice_test(NAME LIBS...): tests/NAME.cpp linked with gtest_main and LIBS,
+# registered with ctest test by test.
+include(GoogleTest)
+function(isoslice_test name)
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main isoslice_warnings)
+  target_compile_definitions(${name} PRIVATE
+    ISOSLICE_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
+    ISOSLICE_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+if(ISOSLICE_BUILD_TESTS)
+  isoslice_test(parallel_test isoslice_base)
+  isoslice_test(mesh_io_test isoslice_base)
+  isoslice_test(expression_test isoslice_base)
+  isoslice_test(isolines_test isoslice_core)
+  isoslice_test(plm_test isoslice_core)
+  isoslice_test(polyline_io_test isoslice_core)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh)
+    add_test(NAME cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh
+             ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${CMAKE_CURRENT_SOURCE_DIR}/data)
+  endif()
+endif()
+
+if(ISOSLICE_BUILD_BENCH AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
+  add_subdirectory(bench)
+endif()
+if(ISOSLICE_FUZZ)
+  add_subdirectory(fuzz)
+endif()
