@@ -2,3 +2,4 @@
 # service (issue 5).
 add_executable(isoslice cli/main.cpp)
 target_link_libraries(isoslice PRIVATE isoslice_core isoslice_warnings)
+target_compile_definitions(isoslice PRIVATE ISOSLICE_VERSION="${PROJECT_VERSION}")

@@ -1,0 +1,439 @@
+// isoslice: command-line front end.
+//
+// Arguments are parsed into a JobSpec first and only then run, so that a
+// remote mode can send the same JobSpec to the server instead of calling
+// run_local(). Exit codes: 0 success, 2 bad input (usage, files, mesh,
+// expression), 1 internal error. Errors are one line on stderr, prefixed
+// "isoslice: error: ".
+#include <cctype>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <exception>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <new>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <system_error>
+#include <vector>
+
+#include "core/errors.h"
+#include "core/fields/builtins.h"
+#include "core/isolines.h"
+#include "core/mesh.h"
+#include "core/mesh_io.h"
+#include "core/polyline_io.h"
+
+#ifndef ISOSLICE_VERSION
+#define ISOSLICE_VERSION "unknown"
+#endif
+
+namespace isoslice {
+namespace {
+
+/// A command line that cannot be run: maps to exit code 2 like InvalidInput.
+class UsageError : public std::runtime_error {
+ public:
+  explicit UsageError(const std::string& what) : std::runtime_error(what) {}
+};
+
+constexpr const char* kMainHelp =
+    "isoslice " ISOSLICE_VERSION
+    ": exact isolines of functions on triangle meshes\n"
+    "\n"
+    "Usage:\n"
+    "  isoslice extract --mesh FILE --field EXPR_OR_NAME --iso C[,C...] --out LINES.obj [options]\n"
+    "  isoslice functions      list the built-in functions\n"
+    "  isoslice --help         this text ('isoslice extract --help' for the options)\n"
+    "  isoslice --version\n"
+    "\n"
+    "Example:\n"
+    "  isoslice extract --mesh bunny.off --normalize --field torus --iso 2,3,4 \\\n"
+    "      --out bunny-torus.obj --stats bunny-torus.json\n"
+    "\n"
+    "Exit status: 0 success, 2 bad input, 1 internal error.\n";
+
+constexpr const char* kExtractHelp =
+    "Usage: isoslice extract --mesh FILE --field EXPR_OR_NAME --iso C[,C...] --out LINES.obj\n"
+    "                        [options]\n"
+    "\n"
+    "Traces the isolines f = C of a function f on a triangle mesh, curved inside\n"
+    "each triangle (power diagram of weighted edge samples, then refinement onto\n"
+    "f = C), and writes them as OBJ polylines.\n"
+    "\n"
+    "Required:\n"
+    "  --mesh FILE            Mesh to slice: .obj, .off, .ply or .stl.\n"
+    "  --field EXPR_OR_NAME   A built-in name ('isoslice functions') or an expression\n"
+    "                         in x, y, z, e.g. 'sqrt(x^2+y^2) - z'.\n"
+    "  --iso C[,C...]         Isovalues, comma-separated, e.g. --iso=-0.5,0.5,1.5.\n"
+    "  --out LINES.obj        Output polylines: one 'o iso_<k>' group per isovalue.\n"
+    "\n"
+    "Options:\n"
+    "  --samples N            Steiner points per edge besides its two vertices (default 10).\n"
+    "  --method power|plm     power: the paper's method (default); plm: piecewise-linear\n"
+    "                         baseline (linear interpolation of the samples).\n"
+    "  --plm-subdivisions K   plm: split each edge into K segments (default 1).\n"
+    "  --tolerance T          Add points until no segment is farther than T from the\n"
+    "                         isoline (model units; default 0 = off).\n"
+    "  --threads T            Threads to use (default 0 = all). The output does not\n"
+    "                         depend on it.\n"
+    "  --normalize            Map the mesh uniformly into [-1,1]^3 first (centred, longest\n"
+    "                         side spanning [-1,1]), as the paper does for its inputs\n"
+    "                         and its functions (the built-ins) expect. The output is\n"
+    "                         then in these coordinates.\n"
+    "  --stats STATS.json     Also write counts, timings and errors as JSON.\n"
+    "  --quiet                Print nothing on success.\n"
+    "  --help                 This text.\n"
+    "\n"
+    "Flags take their value as '--flag value' or '--flag=value'.\n";
+
+/// Everything one extraction needs, independent of where it runs.
+struct JobSpec {
+  std::string mesh_path;
+  std::string field;  ///< Built-in name or expression, as given.
+  std::vector<double> isovalues;
+  IsolineMethod method = IsolineMethod::power;
+  int samples = IsolineOptions{}.samples;
+  int plm_subdivisions = IsolineOptions{}.plm_subdivisions;
+  double tolerance = 0;
+  unsigned threads = 0;
+  bool normalize = false;
+  std::string out_path;
+  std::string stats_path;  ///< Empty: no stats file.
+  bool quiet = false;
+};
+
+// ---- Argument parsing ------------------------------------------------------
+
+std::string in_quotes(std::string_view s) { return "'" + std::string(s) + "'"; }
+
+double parse_finite_double(std::string_view flag, std::string_view text) {
+  std::string_view t = text;
+  if (!t.empty() && t.front() == '+') t.remove_prefix(1);  // from_chars rejects a leading '+'.
+  double v = 0;
+  auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
+  if (t.empty() || ec != std::errc() || end != t.data() + t.size() || !std::isfinite(v))
+    throw UsageError(std::string(flag) + ": " + in_quotes(text) + " is not a finite number");
+  return v;
+}
+
+long long parse_integer(std::string_view flag, std::string_view text, long long lo,
+                        long long hi) {
+  long long v = 0;
+  auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
+  if (text.empty() || ec != std::errc() || end != text.data() + text.size())
+    throw UsageError(std::string(flag) + ": " + in_quotes(text) + " is not an integer");
+  if (v < lo || v > hi)
+    throw UsageError(std::string(flag) + ": " + std::to_string(v) + " is out of range [" +
+                     std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  return v;
+}
+
+std::vector<double> parse_isovalues(std::string_view flag, std::string_view text) {
+  std::vector<double> values;
+  size_t start = 0;
+  while (true) {
+    size_t comma = text.find(',', start);
+    std::string_view item = text.substr(start, comma == std::string_view::npos ? text.npos
+                                                                               : comma - start);
+    if (item.empty())
+      throw UsageError(std::string(flag) + ": empty value in " + in_quotes(text));
+    values.push_back(parse_finite_double(flag, item));
+    if (comma == std::string_view::npos) break;
+    start = comma + 1;
+  }
+  return values;
+}
+
+/// One `--name` flag of a subcommand.
+struct FlagDef {
+  std::string_view name;
+  bool takes_value;
+  std::function<void(JobSpec&, std::string_view value)> apply;
+};
+
+const std::vector<FlagDef>& extract_flags() {
+  static const std::vector<FlagDef> flags = {
+      {"--mesh", true, [](JobSpec& s, std::string_view v) { s.mesh_path = v; }},
+      {"--field", true, [](JobSpec& s, std::string_view v) { s.field = v; }},
+      {"--iso", true,
+       [](JobSpec& s, std::string_view v) { s.isovalues = parse_isovalues("--iso", v); }},
+      {"--out", true, [](JobSpec& s, std::string_view v) { s.out_path = v; }},
+      {"--stats", true, [](JobSpec& s, std::string_view v) { s.stats_path = v; }},
+      {"--samples", true,
+       [](JobSpec& s, std::string_view v) {
+         s.samples = static_cast<int>(parse_integer("--samples", v, 0, 100000));
+       }},
+      {"--method", true,
+       [](JobSpec& s, std::string_view v) {
+         if (v == "power") s.method = IsolineMethod::power;
+         else if (v == "plm") s.method = IsolineMethod::plm;
+         else throw UsageError("--method: " + in_quotes(v) + " is not one of power, plm");
+       }},
+      {"--plm-subdivisions", true,
+       [](JobSpec& s, std::string_view v) {
+         s.plm_subdivisions = static_cast<int>(parse_integer("--plm-subdivisions", v, 1, 100000));
+       }},
+      {"--tolerance", true,
+       [](JobSpec& s, std::string_view v) {
+         s.tolerance = parse_finite_double("--tolerance", v);
+         if (s.tolerance < 0) throw UsageError("--tolerance: must be >= 0");
+       }},
+      {"--threads", true,
+       [](JobSpec& s, std::string_view v) {
+         s.threads = static_cast<unsigned>(parse_integer("--threads", v, 0, 4096));
+       }},
+      {"--normalize", false, [](JobSpec& s, std::string_view) { s.normalize = true; }},
+      {"--quiet", false, [](JobSpec& s, std::string_view) { s.quiet = true; }},
+  };
+  return flags;
+}
+
+/// Parses the arguments after "extract". Returns nullopt if --help was asked.
+std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args) {
+  JobSpec spec;
+  std::vector<std::string_view> seen;
+  for (size_t i = 0; i < args.size(); ++i) {
+    std::string_view arg = args[i];
+    if (arg == "--help" || arg == "-h") return std::nullopt;
+    if (arg.substr(0, 2) != "--")
+      throw UsageError("extract: unexpected argument " + in_quotes(arg) +
+                       " (see 'isoslice extract --help')");
+    size_t eq = arg.find('=');
+    std::string_view name = arg.substr(0, eq);
+    const FlagDef* flag = nullptr;
+    for (const FlagDef& f : extract_flags())
+      if (f.name == name) flag = &f;
+    if (!flag)
+      throw UsageError("extract: unknown flag " + in_quotes(name) +
+                       " (see 'isoslice extract --help')");
+    for (std::string_view s : seen)
+      if (s == name) throw UsageError(std::string(name) + " given more than once");
+    seen.push_back(name);
+
+    std::string_view value;
+    if (eq != std::string_view::npos) {
+      if (!flag->takes_value) throw UsageError(std::string(name) + " takes no value");
+      value = arg.substr(eq + 1);
+    } else if (flag->takes_value) {
+      // A following "--flag" is a forgotten value, not one; "-0.5" is a value.
+      if (i + 1 >= args.size() || args[i + 1].substr(0, 2) == "--")
+        throw UsageError(std::string(name) + " needs a value");
+      value = args[++i];
+    }
+    if (flag->takes_value && value.empty())
+      throw UsageError(std::string(name) + " needs a non-empty value");
+    flag->apply(spec, value);
+  }
+
+  for (auto [value_missing, name] :
+       {std::pair{spec.mesh_path.empty(), "--mesh FILE"},
+        {spec.field.empty(), "--field EXPR_OR_NAME"},
+        {spec.isovalues.empty(), "--iso C[,C...]"},
+        {spec.out_path.empty(), "--out LINES.obj"}}) {
+    if (value_missing)
+      throw UsageError(std::string("extract: missing ") + name + " (see 'isoslice extract --help')");
+  }
+  if (spec.out_path == spec.stats_path)
+    throw UsageError("--out and --stats name the same file");
+  if (spec.method != IsolineMethod::plm && spec.plm_subdivisions != IsolineOptions{}.plm_subdivisions)
+    throw UsageError("--plm-subdivisions needs --method plm");
+  return spec;
+}
+
+// ---- Running ---------------------------------------------------------------
+
+/// Fails early, before the work, if an output file's directory does not exist.
+void check_output_directory(std::string_view flag, const std::string& path) {
+  std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  std::error_code ec;
+  if (!dir.empty() && !std::filesystem::is_directory(dir, ec))
+    throw UsageError(std::string(flag) + ": directory " + in_quotes(dir.string()) +
+                     " does not exist");
+}
+
+bool is_identifier(std::string_view s) {
+  if (s.empty() || std::isdigit(static_cast<unsigned char>(s[0]))) return false;
+  for (char c : s)
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_') return false;
+  return true;
+}
+
+std::unique_ptr<ExpressionField> make_field(const std::string& text) {
+  try {
+    return make_expression_field(text);
+  } catch (const InvalidInput& e) {
+    // A lone unknown word is most likely a misspelt built-in name.
+    if (is_identifier(text))
+      throw InvalidInput("--field: " + in_quotes(text) +
+                         " is not a built-in function (see 'isoslice functions') nor a valid "
+                         "expression: " + e.what());
+    throw InvalidInput(std::string("--field: ") + e.what());
+  }
+}
+
+/// What a run produced, wherever it ran.
+struct JobOutcome {
+  IsolineResult result;
+  StatsInfo info;
+  double seconds_reading = 0;  ///< Mesh input and field setup.
+};
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+JobOutcome run_local(const JobSpec& spec) {
+  auto t0 = std::chrono::steady_clock::now();
+  // The field first: a bad expression should not wait for a large mesh.
+  std::unique_ptr<ExpressionField> field = make_field(spec.field);
+  TriangleMesh mesh = read_mesh(spec.mesh_path);
+  if (spec.normalize) normalize_to_unit_cube(mesh);
+
+  IsolineOptions opts;
+  opts.method = spec.method;
+  opts.samples = spec.samples;
+  opts.plm_subdivisions = spec.plm_subdivisions;
+  opts.tolerance = spec.tolerance;
+  opts.threads = spec.threads;
+
+  JobOutcome out;
+  out.seconds_reading = seconds_since(t0);
+  out.result = extract_isolines(mesh, *field, spec.isovalues, opts);
+  out.info.mesh = spec.mesh_path;
+  out.info.field = spec.field;
+  out.info.field_description = field->description();
+  out.info.method = spec.method;
+  out.info.samples = spec.samples;
+  out.info.plm_subdivisions = spec.plm_subdivisions;
+  out.info.tolerance = spec.tolerance;
+  out.info.normalized = spec.normalize;
+  return out;
+}
+
+void print_summary(const JobSpec& spec, const JobOutcome& job) {
+  const IsolineStats& st = job.result.stats;
+  std::printf("mesh    %s: %zu faces, %zu vertices%s\n", spec.mesh_path.c_str(), st.faces,
+              st.vertices, spec.normalize ? " (normalized to [-1,1]^3)" : "");
+  std::printf("field   %s\n", job.info.field_description.c_str());
+  std::printf("method  %s, %d samples per edge", method_name(spec.method), spec.samples);
+  if (spec.method == IsolineMethod::plm) std::printf(", %d subdivisions", spec.plm_subdivisions);
+  std::printf("\n");
+  std::printf("result  %zu crossed faces, %zu polylines (%zu closed), %zu points\n",
+              st.crossed_faces, st.polylines, st.closed_polylines, st.points);
+  std::printf("error   E_avg %.3g, E_max %.3g (|f - c| along the segments)\n", st.e_avg,
+              st.e_max);
+  std::printf("time    %.3f s extraction on %u threads, %.3f s reading\n", st.seconds.total,
+              st.threads, job.seconds_reading);
+  // Counts that mean part of the surface was not handled as asked.
+  if (st.degenerate_faces) std::printf("note    %zu zero-area faces skipped\n", st.degenerate_faces);
+  if (st.nan_points)
+    std::printf("note    f is NaN or infinite at %zu samples; %zu faces skipped\n", st.nan_points,
+                st.nan_faces.size());
+  if (st.unconverged_points)
+    std::printf("note    %zu points missed the refinement tolerance\n", st.unconverged_points);
+  if (st.unresolved_regions)
+    std::printf("note    %zu regions may hide unresolved isoline pieces\n", st.unresolved_regions);
+  std::printf("wrote   %s%s%s\n", spec.out_path.c_str(), spec.stats_path.empty() ? "" : ", ",
+              spec.stats_path.c_str());
+}
+
+int run_extract(const JobSpec& spec) {
+  check_output_directory("--out", spec.out_path);
+  if (!spec.stats_path.empty()) check_output_directory("--stats", spec.stats_path);
+  JobOutcome job = run_local(spec);
+  write_polylines_obj(job.result, spec.out_path);
+  if (!spec.stats_path.empty()) write_stats_json(job.result, job.info, spec.stats_path);
+  if (!spec.quiet) print_summary(spec, job);
+  return 0;
+}
+
+int run_functions() {
+  for (const BuiltinFunction& f : builtin_functions()) {
+    std::printf("%-22s %-10s %s\n", f.name.c_str(), f.smooth ? "smooth" : "non-smooth",
+                f.expression.c_str());
+    if (!f.description.empty()) std::printf("%-22s %-10s %s\n", "", "", f.description.c_str());
+  }
+  return 0;
+}
+
+int run(const std::vector<std::string_view>& args) {
+  if (args.empty()) throw UsageError("missing command (see 'isoslice --help')");
+  std::string_view cmd = args[0];
+  std::vector<std::string_view> rest(args.begin() + 1, args.end());
+  if (cmd == "--help" || cmd == "-h" || cmd == "help") {
+    if (cmd == "help" && !rest.empty() && rest[0] == "extract") {
+      std::fputs(kExtractHelp, stdout);
+    } else {
+      std::fputs(kMainHelp, stdout);
+    }
+    return 0;
+  }
+  if (cmd == "--version") {
+    std::printf("isoslice %s\n", ISOSLICE_VERSION);
+    return 0;
+  }
+  if (cmd == "extract") {
+    std::optional<JobSpec> spec = parse_extract(rest);
+    if (!spec) {
+      std::fputs(kExtractHelp, stdout);
+      return 0;
+    }
+    return run_extract(*spec);
+  }
+  if (cmd == "functions") {
+    if (!rest.empty()) throw UsageError("functions: unexpected argument " + in_quotes(rest[0]));
+    return run_functions();
+  }
+  if (cmd.substr(0, 1) == "-")
+    throw UsageError("unknown option " + in_quotes(cmd) + " (see 'isoslice --help')");
+  throw UsageError("unknown command " + in_quotes(cmd) + " (see 'isoslice --help')");
+}
+
+/// One line, however the message was composed.
+std::string one_line(std::string_view what) {
+  std::string s(what);
+  for (char& c : s)
+    if (c == '\n' || c == '\r') c = ' ';
+  while (!s.empty() && s.back() == ' ') s.pop_back();
+  return s;
+}
+
+int fail(int code, std::string_view kind, std::string_view what) {
+  std::fflush(stdout);
+  std::fprintf(stderr, "isoslice: %.*s: %s\n", static_cast<int>(kind.size()), kind.data(),
+               one_line(what).c_str());
+  return code;
+}
+
+}  // namespace
+}  // namespace isoslice
+
+int main(int argc, char** argv) {
+  using namespace isoslice;
+  std::vector<std::string_view> args(argv + 1, argv + argc);
+  try {
+    return run(args);
+  } catch (const UsageError& e) {
+    return fail(2, "error", e.what());
+  } catch (const InvalidInput& e) {
+    return fail(2, "error", e.what());
+  } catch (const IoError& e) {
+    return fail(2, "error", e.what());
+  } catch (const InternalError& e) {
+    return fail(1, "internal error", e.what());
+  } catch (const std::bad_alloc&) {
+    return fail(1, "error", "out of memory");
+  } catch (const std::exception& e) {
+    // Library exceptions other than the typed ones (e.g. filesystem errors)
+    // come from the environment or the input, not from a broken invariant.
+    return fail(2, "error", e.what());
+  } catch (...) {
+    return fail(1, "internal error", "unknown exception");
+  }
+}
