@@ -1,0 +1,86 @@
+#!/bin/sh
+# The main job (the README's first command): installs the packages, builds the
+# CLI, fetches real meshes, slices the Stanford bunny along isolines of the
+# paper's torus function (its Table 2 setting: c = 2, 3, 4, 10 samples per
+# edge, mesh normalized to [-1,1]^3) with the power-diagram method and with the
+# piecewise-linear baseline, and prints both side by side.
+# Works with sh or bash, as root (or with sudo) on a bare Debian 12 machine.
+#
+# Outputs in out/:
+#   bunny-torus.obj / .json        power-diagram isolines and their stats
+#   bunny-torus-plm.obj / .json    the piecewise-linear baseline
+# Each step is a function; further steps go after the last one in main.
+set -eu
+cd "$(dirname "$0")/.."
+
+BUILD_DIR=${BUILD_DIR:-build}
+JOBS=${JOBS:-$(nproc 2>/dev/null || echo 2)}
+MESH=data/meshes/bunny00.off
+FIELD=torus
+ISO=2,3,4
+SAMPLES=10
+ISOSLICE="$BUILD_DIR/bin/isoslice"
+
+step() { printf '\n== %s\n' "$*"; }
+
+install_deps() {
+  step "Installing dependencies"
+  sh deploy/install-deps.sh
+}
+
+build() {
+  step "Building isoslice ($BUILD_DIR)"
+  cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=Release
+  ninja -C "$BUILD_DIR" -j "$JOBS" isoslice
+}
+
+fetch_meshes() {
+  step "Fetching meshes"
+  sh deploy/fetch-meshes.sh
+  if [ ! -f "$MESH" ]; then
+    echo "run-example: $MESH is missing after deploy/fetch-meshes.sh" >&2
+    exit 1
+  fi
+}
+
+extract() {
+  mkdir -p out
+  step "Power-diagram isolines: $FIELD = $ISO on $MESH"
+  "$ISOSLICE" extract --mesh "$MESH" --normalize --field "$FIELD" --iso "$ISO" \
+    --samples "$SAMPLES" --out out/bunny-torus.obj --stats out/bunny-torus.json
+  step "Piecewise-linear baseline, same samples"
+  "$ISOSLICE" extract --mesh "$MESH" --normalize --field "$FIELD" --iso "$ISO" \
+    --samples "$SAMPLES" --method plm --out out/bunny-torus-plm.obj \
+    --stats out/bunny-torus-plm.json
+}
+
+# json_number FILE KEY: the value of the first member "KEY" of a stats file
+# (isoslice writes one member per line, top-level counts before nested ones).
+json_number() {
+  sed -n "s/^ *\"$2\": \([^,]*\),\{0,1\}$/\1/p" "$1" | head -n 1
+}
+
+summary() {
+  step "Summary (E_avg, E_max: mean and max |f - c| along the output segments)"
+  printf '%-8s %10s %10s %10s %12s %12s %9s\n' method polylines closed points E_avg E_max seconds
+  for m in power plm; do
+    f=out/bunny-torus.json
+    [ "$m" = plm ] && f=out/bunny-torus-plm.json
+    printf '%-8s %10s %10s %10s %12s %12s %9s\n' "$m" \
+      "$(json_number "$f" polylines)" "$(json_number "$f" closed_polylines)" \
+      "$(json_number "$f" points)" "$(json_number "$f" e_avg)" "$(json_number "$f" e_max)" \
+      "$(json_number "$f" total)"
+  done
+  echo
+  ls -l out/bunny-torus.obj out/bunny-torus.json out/bunny-torus-plm.obj out/bunny-torus-plm.json
+}
+
+main() {
+  install_deps
+  build
+  fetch_meshes
+  extract
+  summary
+}
+
+main "$@"

@@ -1,0 +1,247 @@
+#!/usr/bin/env bash
+# End-to-end checks of the isoslice CLI: bad input gives exit 2 and one
+# "isoslice: error:" line; a good run writes the documented OBJ and stats;
+# the OBJ does not depend on the thread count.
+#
+# Usage: bash tests/cli_test.sh BIN_DIR [TEST_DATA_DIR]
+set -u
+
+if [ $# -lt 1 ]; then
+  echo "usage: $0 BIN_DIR [TEST_DATA_DIR]" >&2
+  exit 2
+fi
+BIN="$1/isoslice"
+DATA="${2:-}"
+if [ ! -x "$BIN" ]; then
+  echo "cli_test: $BIN not found or not executable" >&2
+  exit 1
+fi
+
+TMP=$(mktemp -d)
+trap 'rm -rf "$TMP"' EXIT
+
+passed=0
+failed=0
+pass() { passed=$((passed + 1)); echo "ok   $1"; }
+fail() {
+  failed=$((failed + 1))
+  echo "FAIL $1"
+  shift
+  for line in "$@"; do echo "       $line"; done
+}
+
+# run ARGS...: runs the CLI, leaving $rc, $TMP/stdout and $TMP/stderr.
+run() {
+  "$BIN" "$@" >"$TMP/stdout" 2>"$TMP/stderr" </dev/null
+  rc=$?
+}
+
+# expect_bad_input NAME PATTERN ARGS...: exit 2, exactly one stderr line
+# starting "isoslice: error: " and matching the extended regex PATTERN
+# (empty: any message).
+expect_bad_input() {
+  local name=$1 pattern=$2
+  shift 2
+  run "$@"
+  local lines
+  lines=$(wc -l <"$TMP/stderr")
+  local msg
+  msg=$(head -c 400 "$TMP/stderr")
+  if [ "$rc" -ne 2 ]; then
+    fail "$name" "exit code $rc, expected 2" "stderr: $msg"
+  elif [ "$lines" -ne 1 ]; then
+    fail "$name" "$lines stderr lines, expected 1" "stderr: $msg"
+  elif ! grep -q '^isoslice: error: ' "$TMP/stderr"; then
+    fail "$name" "stderr lacks the 'isoslice: error: ' prefix" "stderr: $msg"
+  elif [ -n "$pattern" ] && ! grep -Eqi -- "$pattern" "$TMP/stderr"; then
+    fail "$name" "message does not match /$pattern/" "stderr: $msg"
+  else
+    pass "$name"
+  fi
+}
+
+# expect_ok NAME ARGS...: exit 0 and nothing on stderr.
+expect_ok() {
+  local name=$1
+  shift
+  run "$@"
+  if [ "$rc" -ne 0 ]; then
+    fail "$name" "exit code $rc, expected 0" "stderr: $(head -c 400 "$TMP/stderr")"
+    return 1
+  elif [ -s "$TMP/stderr" ]; then
+    fail "$name" "unexpected stderr" "stderr: $(head -c 400 "$TMP/stderr")"
+    return 1
+  fi
+  pass "$name"
+}
+
+check() {  # check NAME COMMAND...: passes if the command succeeds.
+  local name=$1
+  shift
+  if "$@"; then pass "$name"; else fail "$name" "check failed: $*"; fi
+}
+
+# ---- Inputs ----------------------------------------------------------------
+
+# A UV sphere of radius 1: 16 rings, 32 segments, counter-clockwise outward.
+awk 'BEGIN {
+  pi = atan2(0, -1); R = 16; S = 32
+  print "v 0 0 1"
+  for (i = 1; i < R; i++) {
+    th = pi * i / R
+    for (j = 0; j < S; j++) {
+      ph = 2 * pi * j / S
+      printf "v %.12f %.12f %.12f\n", sin(th) * cos(ph), sin(th) * sin(ph), cos(th)
+    }
+  }
+  print "v 0 0 -1"
+  south = 2 + (R - 1) * S
+  for (j = 0; j < S; j++) {
+    k = (j + 1) % S
+    printf "f 1 %d %d\n", 2 + j, 2 + k
+    for (i = 1; i < R - 1; i++) {
+      a = 2 + (i - 1) * S + j; b = 2 + (i - 1) * S + k
+      c = a + S; d = b + S
+      printf "f %d %d %d\nf %d %d %d\n", a, c, d, a, d, b
+    }
+    printf "f %d %d %d\n", 2 + (R - 2) * S + j, south, 2 + (R - 2) * S + k
+  }
+}' >"$TMP/sphere.obj"
+
+printf 'v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n' >"$TMP/index_out_of_range.obj"
+printf 'v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n' >"$TMP/nan.obj"
+printf 'v 0 0 zero\nv 1 0 0\nv 0 1 0\nf 1 2 3\n' >"$TMP/malformed.obj"
+printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n' >"$TMP/truncated.off"
+printf 'not a mesh\n' >"$TMP/mesh.xyz"
+
+SPHERE="$TMP/sphere.obj"
+GOOD=(--mesh "$SPHERE" --field z --iso 0.5 --out "$TMP/good.obj")
+
+# ---- Bad input ---------------------------------------------------------------
+
+expect_bad_input "no arguments" "command"
+expect_bad_input "unknown subcommand" "unknown command" frobnicate
+expect_bad_input "unknown top-level option" "unknown option" --frobnicate
+expect_bad_input "unknown flag" "unknown flag '--bogus'" extract "${GOOD[@]}" --bogus 1
+expect_bad_input "missing --out" "missing --out" extract --mesh "$SPHERE" --field z --iso 0
+expect_bad_input "missing --mesh" "missing --mesh" extract --field z --iso 0 --out "$TMP/x.obj"
+expect_bad_input "missing --field" "missing --field" extract --mesh "$SPHERE" --iso 0 --out "$TMP/x.obj"
+expect_bad_input "missing --iso" "missing --iso" extract --mesh "$SPHERE" --field z --out "$TMP/x.obj"
+expect_bad_input "flag without value" "--out needs a value" extract --mesh "$SPHERE" --field z --iso 0 --out
+expect_bad_input "flag followed by flag" "--mesh needs a value" extract --mesh --field z --iso 0 --out "$TMP/x.obj"
+expect_bad_input "repeated flag" "more than once" extract "${GOOD[@]}" --iso 1
+expect_bad_input "bad number in --iso" "'abc' is not a finite number" extract --mesh "$SPHERE" --field z --iso 0.5,abc --out "$TMP/x.obj"
+expect_bad_input "empty item in --iso" "empty value" extract --mesh "$SPHERE" --field z --iso 1,,2 --out "$TMP/x.obj"
+expect_bad_input "NaN in --iso" "not a finite number" extract --mesh "$SPHERE" --field z --iso nan --out "$TMP/x.obj"
+expect_bad_input "trailing junk in --iso" "not a finite number" extract --mesh "$SPHERE" --field z --iso 0.5x --out "$TMP/x.obj"
+expect_bad_input "non-integer --samples" "--samples" extract "${GOOD[@]}" --samples ten
+expect_bad_input "negative --samples" "--samples" extract "${GOOD[@]}" --samples -3
+expect_bad_input "bad --threads" "--threads" extract "${GOOD[@]}" --threads 1.5
+expect_bad_input "bad --tolerance" "--tolerance" extract "${GOOD[@]}" --tolerance -1
+expect_bad_input "bad --method" "--method" extract "${GOOD[@]}" --method cubic
+expect_bad_input "zero --plm-subdivisions" "--plm-subdivisions" extract "${GOOD[@]}" --method plm --plm-subdivisions 0
+expect_bad_input "value given to a switch" "takes no value" extract "${GOOD[@]}" --quiet=yes
+expect_bad_input "stray argument" "unexpected argument" extract "${GOOD[@]}" extra
+expect_bad_input "missing mesh file" "nonexistent" extract --mesh "$TMP/nonexistent.obj" --field z --iso 0 --out "$TMP/x.obj"
+expect_bad_input "unsupported mesh format" "" extract --mesh "$TMP/mesh.xyz" --field z --iso 0 --out "$TMP/x.obj"
+expect_bad_input "malformed mesh" "" extract --mesh "$TMP/malformed.obj" --field z --iso 0 --out "$TMP/x.obj"
+expect_bad_input "truncated mesh" "" extract --mesh "$TMP/truncated.off" --field z --iso 0 --out "$TMP/x.obj"
+expect_bad_input "index out of range" "9|range" extract --mesh "$TMP/index_out_of_range.obj" --field z --iso 0 --out "$TMP/x.obj"
+expect_bad_input "NaN coordinates" "nan|finite|number" extract --mesh "$TMP/nan.obj" --field z --iso 0 --out "$TMP/x.obj"
+expect_bad_input "bad expression" "position" extract --mesh "$SPHERE" --field 'sin(x' --iso 0 --out "$TMP/x.obj"
+expect_bad_input "bad expression operator" "position" extract --mesh "$SPHERE" --field 'x + * y' --iso 0 --out "$TMP/x.obj"
+expect_bad_input "misspelt builtin" "isoslice functions" extract --mesh "$SPHERE" --field toruss --iso 0 --out "$TMP/x.obj"
+expect_bad_input "output directory missing" "does not exist" extract --mesh "$SPHERE" --field z --iso 0 --out "$TMP/no/such/dir/x.obj"
+expect_bad_input "unexpected argument to functions" "unexpected argument" functions extra
+
+# Every file in the shared test data either works or is rejected cleanly:
+# exit 0 or 2, at most one stderr line, never a crash.
+if [ -n "$DATA" ] && [ -d "$DATA" ]; then
+  for mesh in "$DATA"/*.obj "$DATA"/*.off "$DATA"/*.ply "$DATA"/*.stl; do
+    [ -f "$mesh" ] || continue
+    run extract --mesh "$mesh" --field 'x + 2*y - z' --iso 0.25 --out "$TMP/data.obj" --quiet
+    lines=$(wc -l <"$TMP/stderr")
+    if { [ "$rc" -eq 0 ] || [ "$rc" -eq 2 ]; } && [ "$lines" -le 1 ]; then
+      pass "test data $(basename "$mesh") (exit $rc)"
+    else
+      fail "test data $(basename "$mesh")" "exit $rc, $lines stderr lines" \
+        "stderr: $(head -c 400 "$TMP/stderr")"
+    fi
+  done
+fi
+
+# ---- Help and listings -------------------------------------------------------
+
+expect_ok "--help" --help && check "--help mentions extract" grep -q "isoslice extract" "$TMP/stdout"
+expect_ok "extract --help" extract --help &&
+  check "extract --help documents --normalize" grep -q -- "--normalize" "$TMP/stdout"
+expect_ok "--version" --version && check "--version format" grep -Eq '^isoslice [0-9]' "$TMP/stdout"
+expect_ok "functions" functions && check "functions lists torus" grep -q '^torus ' "$TMP/stdout"
+
+# ---- A plane section of the sphere: known answer -------------------------------
+
+# z = 0.5 cuts the sphere in one circle; z is linear, so every output point
+# lies on the plane to within the refinement tolerance.
+if expect_ok "extract z=0.5 on a sphere" extract --mesh "$SPHERE" --field z --iso 0.5 \
+  --out "$TMP/plane.obj" --stats "$TMP/plane.json"; then
+  check "summary printed" grep -q "polylines" "$TMP/stdout"
+  check "OBJ has group iso_0" grep -qx "o iso_0" "$TMP/plane.obj"
+  check "OBJ has the isovalue comment" grep -qx "# isovalue 0 = 0.5" "$TMP/plane.obj"
+  check "OBJ has v lines" grep -q "^v " "$TMP/plane.obj"
+  check "OBJ has one l line" test "$(grep -c '^l ' "$TMP/plane.obj")" -eq 1
+  check "the polyline is closed (first index repeated)" \
+    awk '/^l / { if ($2 != $NF || NF < 5) bad = 1; n++ } END { exit (n == 1 && !bad) ? 0 : 1 }' \
+    "$TMP/plane.obj"
+  check "points lie on z = 0.5" \
+    awk '/^v / { d = $4 - 0.5; if (d < 0) d = -d; if (d > 1e-6) bad = 1; n++ }
+         END { exit (n > 20 && !bad) ? 0 : 1 }' "$TMP/plane.obj"
+  # On the faceted sphere the circle is a little inside radius sqrt(0.75).
+  check "points lie near radius sqrt(0.75)" \
+    awk '/^v / { r = sqrt($2 * $2 + $3 * $3); if (r > 0.8661 || r < 0.84) bad = 1 }
+         END { exit bad ? 1 : 0 }' "$TMP/plane.obj"
+  for key in mesh field method samples isovalues faces vertices edges crossed_faces polylines \
+    closed_polylines points degenerate_faces faces_at_isovalue crossings singular_points \
+    hidden_components unresolved_regions unconverged_points nan_points nan_faces \
+    field_evaluations threads seconds sampling power_diagram refinement chaining total \
+    e_avg e_max distance_bound per_isovalue; do
+    grep -q "\"$key\": " "$TMP/plane.json" || fail "stats JSON has key $key"
+  done
+  check "stats JSON counts one closed polyline" grep -q '"closed_polylines": 1,' "$TMP/plane.json"
+  check "stats JSON faces = 960" grep -q '"faces": 960,' "$TMP/plane.json"
+  if command -v python3 >/dev/null 2>&1 && python3 -c 'import json' 2>/dev/null; then
+    check "stats JSON parses" python3 -c 'import json, sys; json.load(open(sys.argv[1]))' \
+      "$TMP/plane.json"
+  fi
+fi
+
+# ---- A curved field: several isovalues, methods, determinism -----------------
+
+CURVED=(--mesh "$SPHERE" --field '(x^2 + y^2 - 0.5)^3 - x^2*y^3 + z' --iso=-0.2,0,0.3
+  --samples 6)
+if expect_ok "extract threads=1" extract "${CURVED[@]}" --threads 1 --out "$TMP/t1.obj" \
+  --stats "$TMP/t1.json" --quiet; then
+  check "--quiet prints nothing" test ! -s "$TMP/stdout"
+  check "every isovalue has a group" \
+    test "$(grep -c '^o iso_[012]$' "$TMP/t1.obj")" -eq 3
+  if expect_ok "extract threads=2" extract "${CURVED[@]}" --threads 2 --out "$TMP/t2.obj" --quiet
+  then
+    check "threads 1 and 2 give byte-identical OBJ" cmp -s "$TMP/t1.obj" "$TMP/t2.obj"
+  fi
+fi
+if expect_ok "extract --method plm" extract "${CURVED[@]}" --method plm --plm-subdivisions 2 \
+  --out "$TMP/plm.obj" --stats "$TMP/plm.json" --quiet; then
+  check "plm stats record the method" grep -q '"method": "plm",' "$TMP/plm.json"
+fi
+expect_ok "extract --normalize with a builtin and --flag=value" extract --mesh="$SPHERE" \
+  --normalize --field=torus --iso=2,3 --out="$TMP/torus.obj" --quiet
+
+# Isovalues with no isoline still get their (empty) group.
+if expect_ok "extract an isovalue outside the range" extract --mesh "$SPHERE" --field z \
+  --iso 5 --out "$TMP/empty.obj" --quiet; then
+  check "empty group written" grep -qx "o iso_0" "$TMP/empty.obj"
+  check "no l lines" test "$(grep -c '^l ' "$TMP/empty.obj")" -eq 0
+fi
+
+echo
+echo "$passed passed, $failed failed"
+[ "$failed" -eq 0 ]
