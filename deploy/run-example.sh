@@ -2,13 +2,14 @@
 # The main job (the README's first command): installs the packages, builds the
 # CLI, fetches real meshes, slices the Stanford bunny along isolines of the
 # paper's torus function (its Table 2 setting: c = 2, 3, 4, 10 samples per
-# edge, mesh normalized to [-1,1]^3) with the power-diagram method and with the
-# piecewise-linear baseline, and prints both side by side.
+# edge, mesh normalized to [-1,1]^3) with the power-diagram method and with two
+# piecewise-linear baselines, and prints their errors side by side.
 # Works with sh or bash, as root (or with sudo) on a bare Debian 12 machine.
 #
 # Outputs in out/:
 #   bunny-torus.obj / .json        power-diagram isolines and their stats
-#   bunny-torus-plm.obj / .json    the piecewise-linear baseline
+#   bunny-torus-plm.obj / .json    linear interpolation on the mesh
+#   bunny-torus-plm10.obj / .json  linear interpolation, edges split 10 times
 # Each step is a function; further steps go after the last one in main.
 set -eu
 cd "$(dirname "$0")/.."
@@ -43,15 +44,23 @@ fetch_meshes() {
   fi
 }
 
+# run_isoslice NAME ARGS...: one extraction of the demo isolines into
+# out/NAME.obj and out/NAME.json.
+run_isoslice() {
+  name=$1
+  shift
+  "$ISOSLICE" extract --mesh "$MESH" --normalize --field "$FIELD" --iso "$ISO" \
+    --samples "$SAMPLES" --out "out/$name.obj" --stats "out/$name.json" "$@"
+}
+
 extract() {
   mkdir -p out
-  step "Power-diagram isolines: $FIELD = $ISO on $MESH"
-  "$ISOSLICE" extract --mesh "$MESH" --normalize --field "$FIELD" --iso "$ISO" \
-    --samples "$SAMPLES" --out out/bunny-torus.obj --stats out/bunny-torus.json
-  step "Piecewise-linear baseline, same samples"
-  "$ISOSLICE" extract --mesh "$MESH" --normalize --field "$FIELD" --iso "$ISO" \
-    --samples "$SAMPLES" --method plm --out out/bunny-torus-plm.obj \
-    --stats out/bunny-torus-plm.json
+  step "Power-diagram isolines (the paper's method): $FIELD = $ISO on $MESH"
+  run_isoslice bunny-torus
+  step "Baseline: linear interpolation on the mesh (paper Fig. 1a)"
+  run_isoslice bunny-torus-plm --method plm
+  step "Baseline: linear interpolation on edges split 10 times (paper Fig. 1b)"
+  run_isoslice bunny-torus-plm10 --method plm --plm-subdivisions 10
 }
 
 # json_number FILE KEY: the value of the first member "KEY" of a stats file
@@ -62,17 +71,17 @@ json_number() {
 
 summary() {
   step "Summary (E_avg, E_max: mean and max |f - c| along the output segments)"
-  printf '%-8s %10s %10s %10s %12s %12s %9s\n' method polylines closed points E_avg E_max seconds
-  for m in power plm; do
-    f=out/bunny-torus.json
-    [ "$m" = plm ] && f=out/bunny-torus-plm.json
-    printf '%-8s %10s %10s %10s %12s %12s %9s\n' "$m" \
+  printf '%-18s %9s %7s %8s %10s %10s %8s\n' run polylines closed points E_avg E_max seconds
+  for name in bunny-torus bunny-torus-plm bunny-torus-plm10; do
+    f="out/$name.json"
+    printf '%-18s %9s %7s %8s %10.3g %10.3g %8.3f\n' "$name" \
       "$(json_number "$f" polylines)" "$(json_number "$f" closed_polylines)" \
       "$(json_number "$f" points)" "$(json_number "$f" e_avg)" "$(json_number "$f" e_max)" \
       "$(json_number "$f" total)"
   done
   echo
-  ls -l out/bunny-torus.obj out/bunny-torus.json out/bunny-torus-plm.obj out/bunny-torus-plm.json
+  echo "Polylines (OBJ, one 'o iso_<k>' group per isovalue) and stats (JSON) are in out/:"
+  ls -l out/bunny-torus*.obj out/bunny-torus*.json
 }
 
 main() {

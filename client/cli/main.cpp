@@ -355,9 +355,9 @@ int run_extract(const JobSpec& spec) {
 
 int run_functions() {
   for (const BuiltinFunction& f : builtin_functions()) {
-    std::printf("%-22s %-10s %s\n", f.name.c_str(), f.smooth ? "smooth" : "non-smooth",
+    std::printf("%-12s %-10s %s\n", f.name.c_str(), f.smooth ? "smooth" : "non-smooth",
                 f.expression.c_str());
-    if (!f.description.empty()) std::printf("%-22s %-10s %s\n", "", "", f.description.c_str());
+    if (!f.description.empty()) std::printf("%-12s %-10s %s\n", "", "", f.description.c_str());
   }
   return 0;
 }
