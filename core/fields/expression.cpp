@@ -88,7 +88,8 @@ inline double pow_int(double x, int32_t n) {
   return n < 0 ? 1.0 / result : result;
 }
 
-// sign(x)^p * |x|^e with e = p/q; real-valued for negative x.
+// sign(x)^p * |x|^e with e = p/q; real-valued for negative x. (std::pow
+// beats cbrt-based special cases for q = 3 in glibc.)
 inline double pow_rational(double x, int32_t p, double e) {
   double r = std::pow(std::fabs(x), e);
   return ((p & 1) != 0 && x < 0) ? -r : r;
@@ -727,7 +728,11 @@ using CRow = const double*;
 
 // The chain rule with the convention inf * 0 = 0: a zero inner partial means
 // the subexpression does not depend on that variable here.
-inline double chain(double outer, double inner) { return inner == 0 ? 0.0 : outer * inner; }
+// The product is computed unconditionally so the select vectorizes.
+inline double chain(double outer, double inner) {
+  double product = outer * inner;
+  return inner == 0 ? 0.0 : product;
+}
 
 template <class F>
 inline void unary_rows(int n, int stride, CRow __restrict a, Row __restrict o, F value_and_slope) {
