@@ -404,8 +404,9 @@ std::string stats_json(const IsolineResult& r, const StatsInfo& info) {
   w.key("field").value(info.field);
   w.key("field_description").value(info.field_description);
   w.key("method").value(method_name(info.method));
-  w.key("samples").value(info.samples);
+  // Each method has its own sampling parameter; the other one is unused.
   if (info.method == IsolineMethod::plm) w.key("plm_subdivisions").value(info.plm_subdivisions);
+  else w.key("samples").value(info.samples);
   w.key("tolerance").value(info.tolerance);
   w.key("normalized").value(info.normalized);
 

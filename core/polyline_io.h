@@ -58,8 +58,8 @@ struct StatsInfo {
   std::string field;           ///< The field as the user gave it (name or expression).
   std::string field_description;  ///< Field::description(), e.g. the expanded expression.
   IsolineMethod method = IsolineMethod::power;
-  int samples = 0;             ///< Steiner points per edge.
-  int plm_subdivisions = 1;    ///< PLM only.
+  int samples = 0;             ///< Steiner points per edge (power only; written only then).
+  int plm_subdivisions = 1;    ///< Edge subdivisions (plm only; written only then).
   double tolerance = 0;        ///< Geometric tolerance (0 = off).
   bool normalized = false;     ///< Mesh mapped into [-1, 1]^3 before extraction.
 };

@@ -50,13 +50,13 @@ run_isoslice() {
   name=$1
   shift
   "$ISOSLICE" extract --mesh "$MESH" --normalize --field "$FIELD" --iso "$ISO" \
-    --samples "$SAMPLES" --out "out/$name.obj" --stats "out/$name.json" "$@"
+    --out "out/$name.obj" --stats "out/$name.json" "$@"
 }
 
 extract() {
   mkdir -p out
   step "Power-diagram isolines (the paper's method): $FIELD = $ISO on $MESH"
-  run_isoslice bunny-torus
+  run_isoslice bunny-torus --samples "$SAMPLES"
   step "Baseline: linear interpolation on the mesh (paper Fig. 1a)"
   run_isoslice bunny-torus-plm --method plm
   step "Baseline: linear interpolation on edges split 10 times (paper Fig. 1b)"

@@ -140,6 +140,8 @@ expect_bad_input "bad --threads" "--threads" extract "${GOOD[@]}" --threads 1.5
 expect_bad_input "bad --tolerance" "--tolerance" extract "${GOOD[@]}" --tolerance -1
 expect_bad_input "bad --method" "--method" extract "${GOOD[@]}" --method cubic
 expect_bad_input "zero --plm-subdivisions" "--plm-subdivisions" extract "${GOOD[@]}" --method plm --plm-subdivisions 0
+expect_bad_input "--samples with plm" "--samples applies" extract "${GOOD[@]}" --method plm --samples 4
+expect_bad_input "--plm-subdivisions with power" "needs --method plm" extract "${GOOD[@]}" --plm-subdivisions 4
 expect_bad_input "value given to a switch" "takes no value" extract "${GOOD[@]}" --quiet=yes
 expect_bad_input "stray argument" "unexpected argument" extract "${GOOD[@]}" extra
 expect_bad_input "missing mesh file" "nonexistent" extract --mesh "$TMP/nonexistent.obj" --field z --iso 0 --out "$TMP/x.obj"
@@ -216,21 +218,28 @@ fi
 
 # ---- A curved field: several isovalues, methods, determinism -----------------
 
-CURVED=(--mesh "$SPHERE" --field '(x^2 + y^2 - 0.5)^3 - x^2*y^3 + z' --iso=-0.2,0,0.3
-  --samples 6)
-if expect_ok "extract threads=1" extract "${CURVED[@]}" --threads 1 --out "$TMP/t1.obj" \
+CURVED=(--mesh "$SPHERE" --field '(x^2 + y^2 - 0.5)^3 - x^2*y^3 + z' --iso=-0.2,0,0.3)
+if expect_ok "extract threads=1" extract "${CURVED[@]}" --samples 6 --threads 1 --out "$TMP/t1.obj" \
   --stats "$TMP/t1.json" --quiet; then
   check "--quiet prints nothing" test ! -s "$TMP/stdout"
   check "every isovalue has a group" \
     test "$(grep -c '^o iso_[012]$' "$TMP/t1.obj")" -eq 3
-  if expect_ok "extract threads=2" extract "${CURVED[@]}" --threads 2 --out "$TMP/t2.obj" --quiet
+  if expect_ok "extract threads=2" extract "${CURVED[@]}" --samples 6 --threads 2 --out "$TMP/t2.obj" --quiet
   then
     check "threads 1 and 2 give byte-identical OBJ" cmp -s "$TMP/t1.obj" "$TMP/t2.obj"
+  fi
+  if expect_ok "extract threads=3" extract "${CURVED[@]}" --samples 6 --threads 3 --out "$TMP/t3.obj" --quiet
+  then
+    check "threads 1 and 3 give byte-identical OBJ" cmp -s "$TMP/t1.obj" "$TMP/t3.obj"
   fi
 fi
 if expect_ok "extract --method plm" extract "${CURVED[@]}" --method plm --plm-subdivisions 2 \
   --out "$TMP/plm.obj" --stats "$TMP/plm.json" --quiet; then
   check "plm stats record the method" grep -q '"method": "plm",' "$TMP/plm.json"
+  if expect_ok "extract --method plm threads=1" extract "${CURVED[@]}" --method plm \
+    --plm-subdivisions 2 --threads 1 --out "$TMP/plm1.obj" --quiet; then
+    check "plm: threads 1 and all give byte-identical OBJ" cmp -s "$TMP/plm.obj" "$TMP/plm1.obj"
+  fi
 fi
 expect_ok "extract --normalize with a builtin and --flag=value" extract --mesh="$SPHERE" \
   --normalize --field=torus --iso=2,3 --out="$TMP/torus.obj" --quiet

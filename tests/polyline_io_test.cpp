@@ -392,6 +392,7 @@ TEST(StatsJson, PlmRecordsSubdivisions) {
   EXPECT_TRUE(valid_json(json));
   EXPECT_NE(json.find("\"method\": \"plm\","), std::string::npos);
   EXPECT_NE(json.find("\"plm_subdivisions\": 4,"), std::string::npos);
+  EXPECT_EQ(json.find("\"samples\""), std::string::npos) << "unused by plm";
 }
 
 TEST(StatsJson, EmptyResultIsValid) {

@@ -5,6 +5,7 @@
 // run_local(). Exit codes: 0 success, 2 bad input (usage, files, mesh,
 // expression), 1 internal error. Errors are one line on stderr, prefixed
 // "isoslice: error: ".
+#include <algorithm>
 #include <cctype>
 #include <charconv>
 #include <chrono>
@@ -74,10 +75,12 @@ constexpr const char* kExtractHelp =
     "  --out LINES.obj        Output polylines: one 'o iso_<k>' group per isovalue.\n"
     "\n"
     "Options:\n"
-    "  --samples N            Steiner points per edge besides its two vertices (default 10).\n"
-    "  --method power|plm     power: the paper's method (default); plm: piecewise-linear\n"
-    "                         baseline (linear interpolation of the samples).\n"
-    "  --plm-subdivisions K   plm: split each edge into K segments (default 1).\n"
+    "  --method power|plm     power: the paper's method (default). plm: the piecewise-\n"
+    "                         linear baseline, f sampled on a grid that splits each\n"
+    "                         face's edges into K, interpolated linearly.\n"
+    "  --samples N            power: Steiner points per edge besides its two vertices\n"
+    "                         (default 10).\n"
+    "  --plm-subdivisions K   plm: K (default 1: linear interpolation on the mesh).\n"
     "  --tolerance T          Add points until no segment is farther than T from the\n"
     "                         isoline (model units; default 0 = off).\n"
     "  --threads T            Threads to use (default 0 = all). The output does not\n"
@@ -241,8 +244,14 @@ std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args) 
   }
   if (spec.out_path == spec.stats_path)
     throw UsageError("--out and --stats name the same file");
-  if (spec.method != IsolineMethod::plm && spec.plm_subdivisions != IsolineOptions{}.plm_subdivisions)
+  // Each method has its own sampling flag; the other one would be ignored.
+  auto given = [&](std::string_view flag) {
+    return std::find(seen.begin(), seen.end(), flag) != seen.end();
+  };
+  if (spec.method == IsolineMethod::power && given("--plm-subdivisions"))
     throw UsageError("--plm-subdivisions needs --method plm");
+  if (spec.method == IsolineMethod::plm && given("--samples"))
+    throw UsageError("--samples applies to --method power; plm uses --plm-subdivisions");
   return spec;
 }
 
@@ -321,9 +330,10 @@ void print_summary(const JobSpec& spec, const JobOutcome& job) {
   std::printf("mesh    %s: %zu faces, %zu vertices%s\n", spec.mesh_path.c_str(), st.faces,
               st.vertices, spec.normalize ? " (normalized to [-1,1]^3)" : "");
   std::printf("field   %s\n", job.info.field_description.c_str());
-  std::printf("method  %s, %d samples per edge", method_name(spec.method), spec.samples);
-  if (spec.method == IsolineMethod::plm) std::printf(", %d subdivisions", spec.plm_subdivisions);
-  std::printf("\n");
+  if (spec.method == IsolineMethod::plm)
+    std::printf("method  plm, edges split into %d\n", spec.plm_subdivisions);
+  else
+    std::printf("method  power, %d samples per edge\n", spec.samples);
   std::printf("result  %zu crossed faces, %zu polylines (%zu closed), %zu points\n",
               st.crossed_faces, st.polylines, st.closed_polylines, st.points);
   std::printf("error   E_avg %.3g, E_max %.3g (|f - c| along the segments)\n", st.e_avg,
