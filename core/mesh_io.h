@@ -15,6 +15,18 @@ namespace isoslice {
 /// Throws IoError if the file cannot be opened, InvalidInput if it is
 /// malformed (the message names the file and the line, face or vertex), and
 /// validates the result with validate_mesh.
+///
+/// Details: vertex ids are the file's vertex order; faces keep file order.
+/// Error messages count faces and vertices from 0 in file order and quote
+/// indices as written (1-based for OBJ). OBJ: negative indices are relative;
+/// vertices must be defined before a face uses them; per-corner vt/vn become
+/// per-vertex UVs/normals by each vertex's first reference (vertices are never
+/// split at seams); "v x y z r g b [a]" gives colours. OFF: [ST][C][N]OFF
+/// (colours as floats in [0,1] or bytes in [0,255]). PLY: ascii and binary of
+/// both endiannesses; other elements and properties are skipped. STL (ascii or
+/// binary): corners with exactly equal positions are merged into one vertex,
+/// numbered by first appearance, so neighbouring facets share edges; facet
+/// normals are ignored.
 TriangleMesh read_mesh(const std::string& path);
 
 /// Writes a mesh, choosing the format by extension (.obj, .off, .ply).
