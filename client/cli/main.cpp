@@ -331,7 +331,9 @@ void print_summary(const JobSpec& spec, const JobOutcome& job) {
               st.vertices, spec.normalize ? " (normalized to [-1,1]^3)" : "");
   std::printf("field   %s\n", job.info.field_description.c_str());
   if (spec.method == IsolineMethod::plm)
-    std::printf("method  plm, edges split into %d\n", spec.plm_subdivisions);
+    std::printf("method  plm, K = %d%s\n", spec.plm_subdivisions,
+                spec.plm_subdivisions == 1 ? " (linear interpolation on the mesh)"
+                                           : " (edges split into K)");
   else
     std::printf("method  power, %d samples per edge\n", spec.samples);
   std::printf("result  %zu crossed faces, %zu polylines (%zu closed), %zu points\n",
