@@ -14,6 +14,7 @@
 #include <exception>
 #include <filesystem>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <new>
 #include <optional>
@@ -153,6 +154,10 @@ std::vector<double> parse_isovalues(std::string_view flag, std::string_view text
   return values;
 }
 
+// Upper limits of the algorithm's options are checked by extract_isolines;
+// the CLI only keeps values representable.
+constexpr long long kIntMax = std::numeric_limits<int>::max();
+
 /// One `--name` flag of a subcommand.
 struct FlagDef {
   std::string_view name;
@@ -170,7 +175,7 @@ const std::vector<FlagDef>& extract_flags() {
       {"--stats", true, [](JobSpec& s, std::string_view v) { s.stats_path = v; }},
       {"--samples", true,
        [](JobSpec& s, std::string_view v) {
-         s.samples = static_cast<int>(parse_integer("--samples", v, 0, 100000));
+         s.samples = static_cast<int>(parse_integer("--samples", v, 0, kIntMax));
        }},
       {"--method", true,
        [](JobSpec& s, std::string_view v) {
@@ -180,7 +185,7 @@ const std::vector<FlagDef>& extract_flags() {
        }},
       {"--plm-subdivisions", true,
        [](JobSpec& s, std::string_view v) {
-         s.plm_subdivisions = static_cast<int>(parse_integer("--plm-subdivisions", v, 1, 100000));
+         s.plm_subdivisions = static_cast<int>(parse_integer("--plm-subdivisions", v, 1, kIntMax));
        }},
       {"--tolerance", true,
        [](JobSpec& s, std::string_view v) {
