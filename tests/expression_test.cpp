@@ -653,7 +653,9 @@ TEST(Expression, RangeIsConservativeForEveryFunctionOnRandomBoxes) {
                         "x^(-2)", "x^(-3)", "x^7 - y^6", "1/x", "x/y", "tan(3*x)", "sin(5*x*y)",
                         "cos(4*z - x)", "exp(3*x) - exp(-3*y)", "pow(x, y)", "x^0.5",
                         "x^-0.5", "abs(x - y) - abs(z)", "min(x*y, z) + max(x, -y)",
-                        "sin(1/x)", "cbrt(x - y)", "sqrt(x^2 + y^2) - z", "-x^(2/3)"}) {
+                        "sin(1/x)", "cbrt(x - y)", "sqrt(x^2 + y^2) - z", "-x^(2/3)",
+                        // huge integral exponents keep integer semantics
+                        "x^(3^20)", "(x - y)^(2^60)", "(x+-z^-2)^66^60"}) {
     exprs.push_back(e);
   }
   unsigned seed = 91;

@@ -647,6 +647,12 @@ Range range_pow_rational(Range a, int32_t p, double e) {
 
 Range range_pow_real(Range a, double e) {
   if (a.empty) return a;
+  // Integral exponents too large for kPowI (|e| > 1e9): std::pow gives them
+  // integer semantics for negative bases, with the parity of e.
+  if (std::floor(e) == e) {
+    bool odd = std::fabs(e) < 9007199254740992.0 && std::fmod(e, 2.0) != 0;
+    return range_pow_rational(a, odd ? 1 : 0, e);
+  }
   if (a.hi < 0) return empty_range();
   double lo = std::max(a.lo, 0.0);
   double rel = pow_rel(e, lo, a.hi);
