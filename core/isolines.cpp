@@ -1,0 +1,1464 @@
+#include "core/isolines.h"
+
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <cstdio>
+#include <cstdlib>
+
+#include "core/edge_table.h"
+#include "core/errors.h"
+#include "core/parallel.h"
+#include "core/plm.h"
+#include "core/power_diagram.h"
+
+namespace isoslice {
+
+const char* phase_name(IsolinePhase phase) {
+  switch (phase) {
+    case IsolinePhase::sampling: return "sampling";
+    case IsolinePhase::crossings: return "crossings";
+    case IsolinePhase::power_diagram: return "power_diagram";
+    case IsolinePhase::refinement: return "refinement";
+    case IsolinePhase::chaining: return "chaining";
+    case IsolinePhase::done: return "done";
+  }
+  return "unknown";
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+constexpr uint32_t kNone = kNoFace;
+constexpr size_t kEvalBatch = 1024;
+
+// Local orthonormal frame of a face: origin at corner 0, x along edge 0.
+struct FaceFrame {
+  Vec3 origin, ex, ey, normal;
+  Vec3 corners[3];
+  Vec2 to2d(Vec3 p) const {
+    Vec3 d = p - origin;
+    return {dot(d, ex), dot(d, ey)};
+  }
+  Vec3 to3d(Vec2 q) const { return origin + q.x * ex + q.y * ey; }
+  Vec3 tangential(Vec3 g) const { return g - dot(g, normal) * normal; }
+};
+
+FaceFrame face_frame(const TriangleMesh& mesh, size_t f) {
+  FaceFrame fr;
+  for (int k = 0; k < 3; ++k) fr.corners[k] = mesh.vertex(mesh.corner(f, k));
+  fr.origin = fr.corners[0];
+  Vec3 e0 = fr.corners[1] - fr.corners[0];
+  fr.ex = (1.0 / norm(e0)) * e0;
+  Vec3 n = cross(e0, fr.corners[2] - fr.corners[0]);
+  fr.normal = (1.0 / norm(n)) * n;
+  fr.ey = cross(fr.normal, fr.ex);
+  return fr;
+}
+
+// Closest point of triangle (a, b, c) to p (Ericson, Real-Time Collision
+// Detection, 5.1.5), used to keep refined points inside their face.
+Vec3 closest_point_on_triangle(Vec3 p, Vec3 a, Vec3 b, Vec3 c) {
+  Vec3 ab = b - a, ac = c - a, ap = p - a;
+  double d1 = dot(ab, ap), d2 = dot(ac, ap);
+  if (d1 <= 0 && d2 <= 0) return a;
+  Vec3 bp = p - b;
+  double d3 = dot(ab, bp), d4 = dot(ac, bp);
+  if (d3 >= 0 && d4 <= d3) return b;
+  double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return a + (d1 / (d1 - d3)) * ab;
+  Vec3 cp = p - c;
+  double d5 = dot(ab, cp), d6 = dot(ac, cp);
+  if (d6 >= 0 && d5 <= d6) return c;
+  double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return a + (d2 / (d2 - d6)) * ac;
+  double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0)
+    return b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b);
+  double denom = 1.0 / (va + vb + vc);
+  return a + (vb * denom) * ab + (vc * denom) * ac;
+}
+
+bool inside_triangle_2d(Vec2 p, Vec2 a, Vec2 b, Vec2 c, double eps) {
+  double area = cross(b - a, c - a);
+  double w0 = cross(b - p, c - p) / area, w1 = cross(c - p, a - p) / area,
+         w2 = cross(a - p, b - p) / area;
+  return w0 > eps && w1 > eps && w2 > eps;
+}
+
+int sign_of(double s, double zero_tol) {
+  if (s > zero_tol) return 1;
+  if (s < -zero_tol) return -1;
+  return 0;
+}
+
+// Everything one extraction shares across its phases and isovalues.
+struct Extraction {
+  const TriangleMesh& mesh;
+  const Field& field;
+  const IsolineOptions& opts;
+  EdgeTable et;
+  ParallelOptions par;
+  std::atomic<size_t> evaluations{0};
+
+  // Samples: vertex v is sample v; interior sample k of the edge table is
+  // sample nv + k. Edge e's interior samples are [sample_offset[e],
+  // sample_offset[e+1]) in increasing t along the edge from v0.
+  size_t nv = 0;
+  int per_edge = 0;
+  std::vector<double> value;
+  std::vector<Vec3> grad;
+
+  Extraction(const TriangleMesh& m, const Field& f, const IsolineOptions& o)
+      : mesh(m), field(f), opts(o) {}
+
+  uint32_t edge_sample(uint32_t e, int j) const {
+    return static_cast<uint32_t>(nv + static_cast<size_t>(e) * per_edge + j);
+  }
+  double sample_t(int j) const { return double(j + 1) / double(per_edge + 1); }
+  Vec3 edge_point(uint32_t e, double t) const {
+    const Edge& ed = et.edges[e];
+    return lerp(mesh.vertex(ed.v0), mesh.vertex(ed.v1), t);
+  }
+
+  // Evaluates the field at many points in parallel batches.
+  void evaluate(std::span<const Vec3> pts, std::span<const uint32_t> faces,
+                std::span<double> values, std::span<Vec3> grads) {
+    ParallelOptions p = par;
+    p.grain = kEvalBatch;
+    parallel_for(
+        pts.size(),
+        [&](size_t b, size_t e) {
+          field.evaluate(pts.subspan(b, e - b),
+                         faces.empty() ? faces : faces.subspan(b, e - b),
+                         values.subspan(b, e - b), grads.subspan(b, e - b));
+        },
+        p);
+    evaluations += pts.size();
+  }
+
+  void report(IsolinePhase phase, size_t done, size_t total) {
+    if (opts.progress) opts.progress(phase, done, total);
+  }
+};
+
+// A point to be moved onto f = c inside its face (Eq. 6).
+struct RefinePoint {
+  Vec3 p;
+  uint32_t face;
+};
+
+// Moves every point onto f = c along the tangential gradient, staying in its
+// face, until |f - c| <= tolerance. Steps that do not reduce |f - c| are
+// halved. Returns the number of points that missed the tolerance.
+size_t refine_points(Extraction& ex, std::vector<RefinePoint>& pts, double c) {
+  const size_t n = pts.size();
+  if (n == 0) return 0;
+  const double tol = ex.opts.refine_tolerance;
+  // Newton converges quadratically, so aiming 1000x below the tolerance
+  // costs about one more step and leaves vertices far inside it.
+  const double target = 1e-3 * tol;
+  std::vector<Vec3> pos(n);
+  std::vector<uint32_t> faces(n);
+  std::vector<double> s(n), st(n), step(n, 1.0);
+  std::vector<Vec3> g(n), gt(n);
+  for (size_t i = 0; i < n; ++i) {
+    pos[i] = pts[i].p;
+    faces[i] = pts[i].face;
+  }
+  ex.evaluate(pos, faces, s, g);
+  for (size_t i = 0; i < n; ++i) s[i] -= c;
+  // Every point takes at least one Newton step: it is cheap, and a point
+  // that starts just inside the tolerance ends far below it.
+  std::vector<uint32_t> active;
+  for (size_t i = 0; i < n; ++i)
+    if (s[i] != 0) active.push_back(static_cast<uint32_t>(i));
+  std::vector<Vec3> apos;
+  std::vector<uint32_t> aface;
+  std::vector<double> aval;
+  std::vector<Vec3> agrad;
+  for (int it = 0; it < 4 * ex.opts.max_refine_iterations && !active.empty(); ++it) {
+    apos.resize(active.size());
+    aface.resize(active.size());
+    for (size_t k = 0; k < active.size(); ++k) {
+      uint32_t i = active[k];
+      const uint32_t f = faces[i];
+      Vec3 a = ex.mesh.vertex(ex.mesh.corner(f, 0)), b = ex.mesh.vertex(ex.mesh.corner(f, 1)),
+           cc = ex.mesh.vertex(ex.mesh.corner(f, 2));
+      Vec3 nrm = cross(b - a, cc - a);
+      nrm = (1.0 / norm(nrm)) * nrm;
+      Vec3 t = g[i] - dot(g[i], nrm) * nrm;
+      double t2 = norm2(t);
+      Vec3 q = pos[i];
+      if (t2 > 0 && std::isfinite(t2)) q = pos[i] - (step[i] * s[i] / t2) * t;
+      apos[k] = closest_point_on_triangle(q, a, b, cc);
+      aface[k] = f;
+    }
+    aval.resize(active.size());
+    agrad.resize(active.size());
+    ex.evaluate(apos, aface, aval, agrad);
+    std::vector<uint32_t> next;
+    for (size_t k = 0; k < active.size(); ++k) {
+      uint32_t i = active[k];
+      double sv = aval[k] - c;
+      if (std::isfinite(sv) && (std::abs(sv) < std::abs(s[i]) || sv == 0)) {
+        pos[i] = apos[k];
+        s[i] = sv;
+        g[i] = agrad[k];
+        step[i] = 1.0;
+        if (std::abs(sv) > target) next.push_back(i);
+      } else {
+        step[i] *= 0.5;
+        if (step[i] > 1e-8) next.push_back(i);
+      }
+    }
+    active.swap(next);
+  }
+  size_t missed = 0;
+  for (size_t i = 0; i < n; ++i) {
+    pts[i].p = pos[i];
+    if (!(std::abs(s[i]) <= tol)) ++missed;
+  }
+  return missed;
+}
+
+// One boundary item of a face, in counter-clockwise order.
+struct BoundaryItem {
+  Vec3 pos;
+  int sign = 0;              // of f - c; 0 at the isovalue
+  uint32_t sample = kNone;   // sample id, or kNone for a crossing
+  uint32_t crossing = kNone; // crossing id (edge crossing, or vertex at c)
+  uint32_t site = kNone;     // boundary index among nonzero samples
+  int side = -1;             // local edge of a Steiner sample, -1 for a corner
+  double t = 0;              // parameter along that local edge
+};
+
+// A boundary event: where the curve meets the face boundary.
+struct Event {
+  uint32_t crossing;
+  bool start;   // + before, - after in ccw order: a piece starts here
+  uint32_t gap; // between nonzero sites gap and gap+1
+};
+
+// Per-isovalue crossing tables.
+struct IsoCrossings {
+  std::vector<uint32_t> vertex_crossing;       // V: crossing id or kNone
+  std::vector<uint32_t> edge_crossing_offset;  // E+1 into edge_crossing_ids
+  std::vector<uint32_t> edge_crossing_ids;     // crossing ids, increasing t per edge
+  std::vector<Crossing> crossings;             // local to this isovalue
+};
+
+struct FacePieces {
+  std::vector<CurvePiece> pieces;
+};
+
+// ---------------------------------------------------------------------------
+// Sampling (step 1): f at every vertex and at per_edge Steiner points per edge.
+
+void sample_field(Extraction& ex) {
+  const size_t ne = ex.et.edges.size();
+  const size_t total = ex.nv + ne * ex.per_edge;
+  std::vector<Vec3> pts(total);
+  std::vector<uint32_t> faces(total);
+  ParallelOptions p = ex.par;
+  p.grain = 4096;
+  parallel_for(
+      ex.nv,
+      [&](size_t b, size_t e) {
+        for (size_t v = b; v < e; ++v) {
+          pts[v] = ex.mesh.vertex(v);
+          faces[v] = ex.et.vertex_face[v];
+        }
+      },
+      p);
+  parallel_for(
+      ne,
+      [&](size_t b, size_t e) {
+        for (size_t ed = b; ed < e; ++ed) {
+          uint32_t face = ex.et.edge_faces[ex.et.edge_face_offsets[ed]];
+          for (int j = 0; j < ex.per_edge; ++j) {
+            uint32_t id = ex.edge_sample(static_cast<uint32_t>(ed), j);
+            pts[id] = ex.edge_point(static_cast<uint32_t>(ed), ex.sample_t(j));
+            faces[id] = face;
+          }
+        }
+      },
+      p);
+  ex.value.resize(total);
+  ex.grad.resize(total);
+  ex.evaluate(pts, faces, ex.value, ex.grad);
+}
+
+// ---------------------------------------------------------------------------
+// Canonical crossings (step 2): one per sign change along an edge, one per
+// vertex at the isovalue.
+
+struct Bracket {
+  uint32_t edge;
+  double ta, tb, sa, sb;  // sa, sb of opposite signs
+};
+
+IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>& edge_nan) {
+  IsoCrossings out;
+  const double ztol = ex.opts.zero_tolerance;
+  const size_t ne = ex.et.edges.size();
+  out.vertex_crossing.assign(ex.nv, kNone);
+  for (size_t v = 0; v < ex.nv; ++v) {
+    if (ex.et.vertex_face[v] == kNone) continue;
+    double s = ex.value[v] - c;
+    if (std::isfinite(s) && sign_of(s, ztol) == 0) {
+      out.vertex_crossing[v] = static_cast<uint32_t>(out.crossings.size());
+      Crossing cr;
+      cr.position = ex.mesh.vertex(v);
+      cr.edge = kNone;
+      cr.vertex = static_cast<uint32_t>(v);
+      out.crossings.push_back(cr);
+    }
+  }
+  // Brackets between consecutive nonzero samples of opposite sign.
+  std::vector<Bracket> brackets;
+  out.edge_crossing_offset.assign(ne + 1, 0);
+  for (size_t e = 0; e < ne; ++e) {
+    if (edge_nan[e]) continue;
+    const Edge& ed = ex.et.edges[e];
+    double last_t = 0, last_s = 0;
+    int last_sign = 0;
+    auto visit = [&](double t, double s) {
+      int sg = sign_of(s, ztol);
+      if (sg == 0) return;
+      if (last_sign != 0 && sg != last_sign) {
+        brackets.push_back({static_cast<uint32_t>(e), last_t, t, last_s, s});
+        ++out.edge_crossing_offset[e + 1];
+      }
+      last_t = t, last_s = s, last_sign = sg;
+    };
+    visit(0.0, ex.value[ed.v0] - c);
+    for (int j = 0; j < ex.per_edge; ++j)
+      visit(ex.sample_t(j), ex.value[ex.edge_sample(static_cast<uint32_t>(e), j)] - c);
+    visit(1.0, ex.value[ed.v1] - c);
+  }
+  for (size_t e = 0; e < ne; ++e) out.edge_crossing_offset[e + 1] += out.edge_crossing_offset[e];
+
+  const size_t nb = brackets.size();
+  std::vector<double> t(nb);
+  for (size_t i = 0; i < nb; ++i) {
+    const Bracket& b = brackets[i];
+    t[i] = b.ta + (b.tb - b.ta) * (b.sa / (b.sa - b.sb));  // regula falsi start
+  }
+  if (ex.opts.method == IsolineMethod::power && nb > 0) {
+    // Safeguarded Newton along the edge, all brackets in one batch per step.
+    const double root_tol = std::max(ztol, 1e-3 * ex.opts.refine_tolerance);
+    std::vector<uint32_t> active(nb);
+    std::iota(active.begin(), active.end(), 0u);
+    std::vector<Vec3> pts;
+    std::vector<uint32_t> faces;
+    std::vector<double> vals;
+    std::vector<Vec3> grads;
+    std::vector<double> best_s(nb, INFINITY), best_t(t);
+    for (int it = 0; it < 60 && !active.empty(); ++it) {
+      pts.resize(active.size());
+      faces.resize(active.size());
+      for (size_t k = 0; k < active.size(); ++k) {
+        const Bracket& b = brackets[active[k]];
+        pts[k] = ex.edge_point(b.edge, t[active[k]]);
+        faces[k] = ex.et.edge_faces[ex.et.edge_face_offsets[b.edge]];
+      }
+      vals.resize(active.size());
+      grads.resize(active.size());
+      ex.evaluate(pts, faces, vals, grads);
+      std::vector<uint32_t> next;
+      for (size_t k = 0; k < active.size(); ++k) {
+        uint32_t i = active[k];
+        Bracket& b = brackets[i];
+        double s = vals[k] - c;
+        if (!std::isfinite(s)) {
+          best_t[i] = 0.5 * (b.ta + b.tb);
+          continue;
+        }
+        if (std::abs(s) < best_s[i]) best_s[i] = std::abs(s), best_t[i] = t[i];
+        if (std::abs(s) <= root_tol) continue;
+        if ((s > 0) == (b.sa > 0)) b.ta = t[i], b.sa = s;
+        else b.tb = t[i], b.sb = s;
+        if (b.tb - b.ta <= 1e-15) continue;
+        const Edge& ed = ex.et.edges[b.edge];
+        double d = dot(grads[k], ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0));
+        double tn = t[i] - s / d;
+        double lo = std::min(b.ta, b.tb), hi = std::max(b.ta, b.tb);
+        if (!(tn > lo && tn < hi)) tn = 0.5 * (lo + hi);
+        t[i] = tn;
+        next.push_back(i);
+      }
+      active.swap(next);
+    }
+    t = best_t;
+  }
+  out.edge_crossing_ids.resize(nb);
+  for (size_t i = 0; i < nb; ++i) {
+    Crossing cr;
+    cr.edge = brackets[i].edge;
+    cr.t = t[i];
+    cr.position = ex.edge_point(cr.edge, cr.t);
+    out.edge_crossing_ids[i] = static_cast<uint32_t>(out.crossings.size());
+    out.crossings.push_back(cr);
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------------------
+// Per-face curves (steps 3 and 4 of the paper: power diagram, then pairing
+// with the canonical crossings).
+
+struct FaceWork {
+  std::vector<BoundaryItem> items;
+  std::vector<uint32_t> site_item;  // item index of each nonzero site
+  std::vector<uint32_t> item_gap;   // gap of each item (last site at or before)
+  std::vector<Event> events;
+  std::vector<int32_t> gap_event;   // event index per gap or -1
+};
+
+// Builds the ccw boundary of face f: corners, Steiner samples and crossings.
+void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, double c,
+                    FaceWork& w) {
+  const double ztol = ex.opts.zero_tolerance;
+  w.items.clear();
+  for (int k = 0; k < 3; ++k) {
+    uint32_t v = ex.mesh.corner(f, k);
+    BoundaryItem corner;
+    corner.pos = ex.mesh.vertex(v);
+    corner.sample = v;
+    corner.sign = sign_of(ex.value[v] - c, ztol);
+    if (corner.sign == 0) corner.crossing = cr.vertex_crossing[v];
+    w.items.push_back(corner);
+    uint32_t e = ex.et.face_edges[3 * f + k];
+    bool rev = ex.et.reversed(ex.mesh, f, k);
+    uint32_t c0 = cr.edge_crossing_offset[e], c1 = cr.edge_crossing_offset[e + 1];
+    const int n = ex.per_edge;
+    // Merge samples and crossings by parameter along the face's direction.
+    int j = 0;
+    uint32_t ci = 0, nc = c1 - c0;
+    auto sample_at = [&](int jj) { return rev ? n - 1 - jj : jj; };
+    auto crossing_at = [&](uint32_t k2) { return cr.edge_crossing_ids[rev ? c1 - 1 - k2 : c0 + k2]; };
+    auto face_t = [&](double t) { return rev ? 1.0 - t : t; };
+    while (j < n || ci < nc) {
+      bool take_sample;
+      if (j >= n) take_sample = false;
+      else if (ci >= nc) take_sample = true;
+      else
+        take_sample = face_t(ex.sample_t(sample_at(j))) <=
+                      face_t(cr.crossings[crossing_at(ci)].t);
+      BoundaryItem it;
+      if (take_sample) {
+        int jj = sample_at(j++);
+        it.side = k;
+        it.t = face_t(ex.sample_t(jj));
+        it.sample = ex.edge_sample(e, jj);
+        it.pos = ex.edge_point(e, ex.sample_t(jj));
+        it.sign = sign_of(ex.value[it.sample] - c, ztol);
+      } else {
+        it.crossing = crossing_at(ci++);
+        it.pos = cr.crossings[it.crossing].position;
+      }
+      w.items.push_back(it);
+    }
+  }
+  // Sites and gaps.
+  w.site_item.clear();
+  for (uint32_t i = 0; i < w.items.size(); ++i) {
+    BoundaryItem& it = w.items[i];
+    if (it.sample != kNone && it.sign != 0) {
+      it.site = static_cast<uint32_t>(w.site_item.size());
+      w.site_item.push_back(i);
+    }
+  }
+  const uint32_t m = static_cast<uint32_t>(w.site_item.size());
+  w.item_gap.assign(w.items.size(), 0);
+  uint32_t gap = m - 1;
+  for (uint32_t i = 0; i < w.items.size(); ++i) {
+    if (w.items[i].site != kNone) gap = w.items[i].site;
+    w.item_gap[i] = gap;
+  }
+  // One event per gap whose sites differ in sign.
+  w.events.clear();
+  w.gap_event.assign(m, -1);
+  std::vector<uint32_t> candidate(m, kNone);
+  for (uint32_t i = 0; i < w.items.size(); ++i) {
+    const BoundaryItem& it = w.items[i];
+    if (it.crossing == kNone) continue;
+    uint32_t g = w.item_gap[i];
+    bool edge_crossing = it.sample == kNone;
+    if (candidate[g] == kNone || (edge_crossing && w.items[candidate[g]].sample != kNone))
+      candidate[g] = i;
+  }
+  for (uint32_t g = 0; g < m; ++g) {
+    int a = w.items[w.site_item[g]].sign, b = w.items[w.site_item[(g + 1) % m]].sign;
+    if (a == b || candidate[g] == kNone) continue;
+    w.gap_event[g] = static_cast<int32_t>(w.events.size());
+    w.events.push_back({w.items[candidate[g]].crossing, a > 0, g});
+  }
+}
+
+// Pairs each start event with the next end event in ccw order. Used when the
+// power diagram cannot be used; the pieces get their geometry from refinement.
+void pair_adjacent(const FaceWork& w, std::vector<std::pair<int, int>>& pairs) {
+  const size_t n = w.events.size();
+  for (size_t i = 0; i < n; ++i) {
+    if (!w.events[i].start) continue;
+    size_t j = (i + 1) % n;
+    if (!w.events[j].start) pairs.emplace_back(static_cast<int>(i), static_cast<int>(j));
+  }
+}
+
+struct FaceResult {
+  std::vector<CurvePiece> pieces;
+  size_t interior_loops = 0;
+  bool used_fallback = false;
+};
+
+double site_radius(const Extraction& ex, const FaceFrame& fr, const FaceWork& w, uint32_t site,
+                   double c, const std::vector<Vec2>& pos2) {
+  const BoundaryItem& it = w.items[w.site_item[site]];
+  double s = std::abs(ex.value[it.sample] - c);
+  // The isoline separates opposite-sign sites, so the nearest one bounds the
+  // distance from above.
+  double d_opp = INFINITY, s_opp = 0;
+  for (uint32_t j = 0; j < w.site_item.size(); ++j) {
+    const BoundaryItem& o = w.items[w.site_item[j]];
+    if (o.sign == it.sign) continue;
+    Vec2 d = pos2[j] - pos2[site];
+    double dd = dot(d, d);
+    if (dd < d_opp) d_opp = dd, s_opp = std::abs(ex.value[o.sample] - c);
+  }
+  d_opp = std::sqrt(d_opp);
+  double gt = norm(fr.tangential(ex.grad[it.sample]));
+  double r = s / gt;
+  if (!std::isfinite(r) || !(gt > 0)) {
+    // Vanishing gradient: secant estimate toward the nearest opposite site.
+    r = std::isfinite(d_opp) ? d_opp * s / (s + s_opp) : 0;
+  }
+  return std::min(r, d_opp);
+}
+
+void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c, uint32_t iso,
+                FaceWork& w, FaceResult& out) {
+  build_boundary(ex, cr, f, c, w);
+  out.pieces.clear();
+  if (w.events.empty()) return;
+  const FaceFrame fr = face_frame(ex.mesh, f);
+  const uint32_t m = static_cast<uint32_t>(w.site_item.size());
+  std::vector<Vec2> pos2(m);
+  // Steiner samples are bulged outward by a negligible parabola so that all
+  // boundary sites are strictly convex: with exact predicates, rounding would
+  // otherwise put some just inside the hull and break the hull-gap mapping.
+  const Vec2 c2[3] = {fr.to2d(fr.corners[0]), fr.to2d(fr.corners[1]), fr.to2d(fr.corners[2])};
+  for (uint32_t i = 0; i < m; ++i) {
+    const BoundaryItem& it = w.items[w.site_item[i]];
+    pos2[i] = fr.to2d(it.pos);
+    if (it.side >= 0) {
+      Vec2 d = c2[(it.side + 1) % 3] - c2[it.side];
+      Vec2 outward{d.y, -d.x};  // the triangle is ccw, so the right side is outside
+      pos2[i] = pos2[i] + (1e-9 * it.t * (1 - it.t)) * outward;
+    }
+  }
+  std::vector<PowerSite> sites(m);
+  for (uint32_t i = 0; i < m; ++i) {
+    double r = site_radius(ex, fr, w, i, c, pos2);
+    sites[i] = {pos2[i], r * r, static_cast<int8_t>(w.items[w.site_item[i]].sign), i};
+  }
+  // With several pieces in one face the pairing of crossings can be
+  // ambiguous (two branches close together, as near a cusp), and a hidden
+  // site loses the sign it carries. There, the weights are shrunk toward a
+  // plain Voronoi diagram until no site is hidden, and the diagram's claim
+  // that same-sign regions connect along its chords is tested by sampling f;
+  // every contradicting sample becomes an interior site.
+  const bool ambiguous = w.events.size() >= 4;
+  double weight_scale = 1.0;
+  auto build = [&]() {
+    std::vector<PowerSite> scaled = sites;
+    for (PowerSite& st : scaled) st.weight *= weight_scale;
+    PowerChains res = power_bisector_chains(scaled);
+    while (ambiguous && (res.hidden_sites > 0 || !res.ok) && weight_scale > 0) {
+      weight_scale = weight_scale > 0.01 ? weight_scale * 0.25 : 0.0;
+      scaled = sites;
+      for (PowerSite& st : scaled) st.weight *= weight_scale;
+      res = power_bisector_chains(scaled);
+    }
+    return res;
+  };
+  PowerChains pc = build();
+  if (ambiguous) {
+    for (int round = 0; round < 4 && pc.ok; ++round) {
+      std::vector<Vec3> probe;
+      std::vector<int8_t> probe_sign;
+      constexpr int kPerChord = 15;
+      for (auto [a, b] : pc.same_sign_chords) {
+        for (int q = 1; q <= kPerChord; ++q) {
+          double t = double(q) / (kPerChord + 1);
+          probe.push_back(fr.to3d(sites[a].position + t * (sites[b].position - sites[a].position)));
+          probe_sign.push_back(sites[a].sign);
+        }
+      }
+      if (probe.empty()) break;
+      std::vector<double> pv(probe.size());
+      std::vector<Vec3> pg(probe.size());
+      std::vector<uint32_t> pf(probe.size(), static_cast<uint32_t>(f));
+      ex.field.evaluate(probe, pf, pv, pg);
+      bool added = false;
+      for (size_t q = 0; q < probe.size(); ++q) {
+        double sv = pv[q] - c;
+        int sg = sign_of(sv, ex.opts.zero_tolerance);
+        if (sg == 0 || sg == probe_sign[q] || !std::isfinite(sv)) continue;
+        PowerSite site;
+        site.position = fr.to2d(probe[q]);
+        double r = std::abs(sv) / norm(fr.tangential(pg[q]));
+        double d_opp = INFINITY;
+        for (const PowerSite& o : sites)
+          if (o.sign != sg) d_opp = std::min(d_opp, norm(o.position - site.position));
+        if (!std::isfinite(r)) r = 0.5 * d_opp;
+        site.weight = std::pow(std::min(r, d_opp), 2);
+        site.sign = static_cast<int8_t>(sg);
+        sites.push_back(site);
+        added = true;
+        q = (q / kPerChord + 1) * kPerChord - 1;  // one contradiction per chord
+      }
+      if (!added) break;
+      pc = build();
+    }
+  }
+  static const long dbg_face = getenv("ISO_DBG_FACE") ? atol(getenv("ISO_DBG_FACE")) : -1;
+  if ((long)f == dbg_face) {
+    fprintf(stderr, "face %zu events %zu ok %d chords %zu hidden %zu scale %g\n", f, w.events.size(), pc.ok, pc.same_sign_chords.size(), pc.hidden_sites, weight_scale);
+    for (auto& st : sites) fprintf(stderr, "  site (%.5f,%.5f) r=%.5f s=%d b=%u\n", fr.to3d(st.position).x, fr.to3d(st.position).y, std::sqrt(st.weight), st.sign, st.boundary_index);
+  }
+  if (w.events.size() >= 4) {
+    for (int round = 0; round < 3 && pc.ok; ++round) {
+      std::vector<Vec3> probe;
+      std::vector<int8_t> probe_sign;
+      constexpr int kPerChord = 15;
+      for (auto [a, b] : pc.same_sign_chords) {
+        for (int q = 1; q <= kPerChord; ++q) {
+          double t = double(q) / (kPerChord + 1);
+          probe.push_back(fr.to3d(sites[a].position + t * (sites[b].position - sites[a].position)));
+          probe_sign.push_back(sites[a].sign);
+        }
+      }
+      if (probe.empty()) break;
+      std::vector<double> pv(probe.size());
+      std::vector<Vec3> pg(probe.size());
+      std::vector<uint32_t> pf(probe.size(), static_cast<uint32_t>(f));
+      ex.field.evaluate(probe, pf, pv, pg);
+      bool added = false;
+      for (size_t q = 0; q < probe.size(); ++q) {
+        double sv = pv[q] - c;
+        int sg = sign_of(sv, ex.opts.zero_tolerance);
+        if (sg == 0 || sg == probe_sign[q] || !std::isfinite(sv)) continue;
+        // One contradicting sample per chord is enough.
+        size_t chord_end = (q / kPerChord + 1) * kPerChord;
+        PowerSite site;
+        site.position = fr.to2d(probe[q]);
+        double gt = norm(fr.tangential(pg[q]));
+        double r = std::abs(sv) / gt;
+        double d_opp = INFINITY;
+        for (const PowerSite& o : sites)
+          if (o.sign != sg) d_opp = std::min(d_opp, norm(o.position - site.position));
+        if (!std::isfinite(r)) r = 0.5 * d_opp;
+        r = std::min(r, d_opp);
+        site.weight = r * r;
+        site.sign = static_cast<int8_t>(sg);
+        sites.push_back(site);
+        added = true;
+        q = chord_end - 1;
+      }
+      if (!added) break;
+      pc = power_bisector_chains(sites);
+    }
+  }
+
+  if ((long)f == dbg_face) {
+    for (auto& e : w.events) fprintf(stderr, " event gap %u start %d crossing %u\n", e.gap, e.start, e.crossing);
+    for (auto& ch : pc.chains) fprintf(stderr, " chain closed %d entry %u-%u exit %u-%u npts %zu\n", ch.closed, ch.entry_first, ch.entry_second, ch.exit_first, ch.exit_second, ch.points.size());
+    for (auto& h : pc.hull_edges) fprintf(stderr, " hull %u-%u\n", h.first, h.second);
+    for (size_t i = m; i < sites.size(); ++i) fprintf(stderr, "  interior site (%.5f,%.5f) r=%.5f s=%d\n", fr.to3d(sites[i].position).x, fr.to3d(sites[i].position).y, std::sqrt(sites[i].weight), sites[i].sign);
+  }
+  auto piece_between = [&](int s_ev, int e_ev) {
+    CurvePiece p;
+    p.face = static_cast<uint32_t>(f);
+    p.iso = iso;
+    p.begin = w.events[s_ev].crossing;
+    p.end = w.events[e_ev].crossing;
+    return p;
+  };
+  const Vec2 t0 = fr.to2d(fr.corners[0]), t1 = fr.to2d(fr.corners[1]), t2 = fr.to2d(fr.corners[2]);
+  auto add_interior = [&](CurvePiece& p, const std::vector<Vec2>& pts) {
+    for (Vec2 q : pts)
+      if (inside_triangle_2d(q, t0, t1, t2, 1e-9)) p.interior.push_back(fr.to3d(q));
+  };
+
+  bool ok = pc.ok;
+  if (ok) {
+    // Map every hull edge to the events in its span of gaps.
+    std::vector<int> chain_of_entry(m, -1), chain_of_exit(m, -1);
+    for (size_t k = 0; k < pc.chains.size(); ++k) {
+      const PowerChain& ch = pc.chains[k];
+      if (ch.closed) continue;
+      chain_of_entry[ch.entry_first] = static_cast<int>(k);
+      chain_of_exit[ch.exit_first] = static_cast<int>(k);
+    }
+    std::vector<int> chain_begin(pc.chains.size(), -1), chain_end(pc.chains.size(), -1);
+    std::vector<std::pair<int, int>> pairs;
+    size_t covered = 0, used = 0;
+    for (auto [a, b] : pc.hull_edges) {
+      if (a >= m || b >= m) { ok = false; break; }
+      std::vector<int> evs;
+      for (uint32_t g = a; g != b; g = (g + 1) % m) {
+        ++covered;
+        if (w.gap_event[g] >= 0) evs.push_back(w.gap_event[g]);
+        if (covered > m) break;
+      }
+      size_t first = 0;
+      if (chain_of_entry[a] >= 0 && sites[a].sign > 0 && sites[b].sign < 0) {
+        if (evs.empty() || !w.events[evs[0]].start) { ok = false; break; }
+        chain_begin[chain_of_entry[a]] = evs[0];
+        first = 1;
+      } else if (chain_of_exit[a] >= 0 && sites[a].sign < 0 && sites[b].sign > 0) {
+        if (evs.empty() || w.events[evs[0]].start) { ok = false; break; }
+        chain_end[chain_of_exit[a]] = evs[0];
+        first = 1;
+      }
+      if ((evs.size() - first) % 2 != 0) { ok = false; break; }
+      for (size_t i = first; i + 1 < evs.size(); i += 2) {
+        int e0 = evs[i], e1 = evs[i + 1];
+        if (w.events[e0].start == w.events[e1].start) { ok = false; break; }
+        if (w.events[e0].start) pairs.emplace_back(e0, e1);
+        else pairs.emplace_back(e1, e0);
+      }
+      used += evs.size();
+    }
+    if (ok && (covered != m || used != w.events.size())) ok = false;
+    for (size_t k = 0; ok && k < pc.chains.size(); ++k)
+      if (!pc.chains[k].closed && (chain_begin[k] < 0 || chain_end[k] < 0)) ok = false;
+    if (ok) {
+      for (size_t k = 0; k < pc.chains.size(); ++k) {
+        const PowerChain& ch = pc.chains[k];
+        if (ch.closed) {
+          CurvePiece p;
+          p.face = static_cast<uint32_t>(f);
+          p.iso = iso;
+          add_interior(p, ch.points);
+          if (p.interior.size() >= 3) {
+            out.pieces.push_back(std::move(p));
+            ++out.interior_loops;
+          }
+          continue;
+        }
+        CurvePiece p = piece_between(chain_begin[k], chain_end[k]);
+        add_interior(p, ch.points);
+        out.pieces.push_back(std::move(p));
+      }
+      for (auto [s, e] : pairs) out.pieces.push_back(piece_between(s, e));
+    }
+  }
+  if (!ok) {
+    out.pieces.clear();
+    out.used_fallback = true;
+    std::vector<std::pair<int, int>> pairs;
+    pair_adjacent(w, pairs);
+    for (auto [s, e] : pairs) out.pieces.push_back(piece_between(s, e));
+  }
+  // A piece with no interior point gets its midpoint, which refinement moves
+  // onto the curve.
+  for (CurvePiece& p : out.pieces) {
+    if (!p.interior.empty() || p.begin == kNone) continue;
+    Vec3 mid = 0.5 * (cr.crossings[p.begin].position + cr.crossings[p.end].position);
+    p.interior.push_back(mid);
+  }
+}
+
+// The PLM baseline in the same frame: marching triangles on the K-grid,
+// chains mapped onto the canonical crossings by the gap they enter.
+void plm_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c, uint32_t iso,
+              std::span<const double> interior_values, FaceWork& w, FaceResult& out) {
+  build_boundary(ex, cr, f, c, w);
+  out.pieces.clear();
+  const int k = ex.opts.plm_subdivisions;
+  std::vector<double> boundary;
+  std::vector<uint32_t> node_gap;
+  boundary.reserve(3 * k);
+  for (uint32_t i = 0; i < w.items.size(); ++i) {
+    if (w.items[i].sample == kNone) continue;
+    boundary.push_back(ex.value[w.items[i].sample] - c);
+    node_gap.push_back(w.item_gap[i]);
+  }
+  std::vector<double> interior(interior_values.begin(), interior_values.end());
+  for (double& v : interior) v -= c;
+  Vec3 corners[3];
+  for (int i = 0; i < 3; ++i) corners[i] = ex.mesh.vertex(ex.mesh.corner(f, i));
+  std::vector<PlmChain> chains =
+      plm_face_chains(k, boundary, interior, corners, ex.opts.zero_tolerance);
+  bool ok = true;
+  std::vector<uint8_t> used(w.events.size(), 0);
+  for (const PlmChain& ch : chains) {
+    CurvePiece p;
+    p.face = static_cast<uint32_t>(f);
+    p.iso = iso;
+    p.interior = ch.interior;
+    if (!ch.closed) {
+      int eb = w.gap_event[node_gap[ch.entry]], ee = w.gap_event[node_gap[ch.exit]];
+      if (eb < 0 || ee < 0 || used[eb] || used[ee] || !w.events[eb].start || w.events[ee].start) {
+        ok = false;
+        break;
+      }
+      used[eb] = used[ee] = 1;
+      p.begin = w.events[eb].crossing;
+      p.end = w.events[ee].crossing;
+    } else if (p.interior.size() < 3) {
+      continue;
+    } else {
+      ++out.interior_loops;
+    }
+    out.pieces.push_back(std::move(p));
+  }
+  for (uint8_t u : used) ok = ok && u;
+  if (!ok) {
+    out.pieces.clear();
+    out.used_fallback = true;
+    std::vector<std::pair<int, int>> pairs;
+    pair_adjacent(w, pairs);
+    for (auto [s, e] : pairs) {
+      CurvePiece p;
+      p.face = static_cast<uint32_t>(f);
+      p.iso = iso;
+      p.begin = w.events[s].crossing;
+      p.end = w.events[e].crossing;
+      out.pieces.push_back(std::move(p));
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------
+// Whole-piece geometry passes.
+
+// All points of a piece in order, crossings included.
+std::vector<Vec3> piece_points(const CurvePiece& p, const std::vector<Crossing>& crossings) {
+  std::vector<Vec3> pts;
+  pts.reserve(p.interior.size() + 2);
+  if (p.begin != kNone) pts.push_back(crossings[p.begin].position);
+  pts.insert(pts.end(), p.interior.begin(), p.interior.end());
+  if (p.end != kNone) pts.push_back(crossings[p.end].position);
+  return pts;
+}
+
+// Drops interior points that refinement pushed onto the face boundary (the
+// curve meets the boundary only at crossings) and points that coincide with
+// their predecessor; both would fold the polyline back on itself.
+void clean_piece(const TriangleMesh& mesh, const std::vector<Crossing>& crossings,
+                 CurvePiece& p) {
+  const FaceFrame fr = face_frame(mesh, p.face);
+  const Vec2 t0 = fr.to2d(fr.corners[0]), t1 = fr.to2d(fr.corners[1]), t2 = fr.to2d(fr.corners[2]);
+  const double h = std::max({norm(t1 - t0), norm(t2 - t1), norm(t0 - t2)});
+  const double min_gap = 1e-7 * h;
+  std::vector<Vec3> kept;
+  kept.reserve(p.interior.size());
+  bool has_prev = p.begin != kNone;
+  Vec3 prev = has_prev ? crossings[p.begin].position : Vec3{};
+  for (Vec3 q : p.interior) {
+    if (!inside_triangle_2d(fr.to2d(q), t0, t1, t2, 1e-9)) continue;
+    if (has_prev && norm(q - prev) <= min_gap) continue;
+    kept.push_back(q);
+    prev = q;
+    has_prev = true;
+  }
+  if (p.end != kNone)
+    while (!kept.empty() && norm(kept.back() - crossings[p.end].position) <= min_gap) kept.pop_back();
+  p.interior.swap(kept);
+}
+
+// Refines every interior point of every piece onto f = c (Eq. 6).
+size_t refine_pieces(Extraction& ex, std::vector<CurvePiece>& pieces,
+                     const std::vector<Crossing>& crossings, double c) {
+  std::vector<RefinePoint> pts;
+  for (const CurvePiece& p : pieces)
+    if (p.face != kNone)
+      for (Vec3 q : p.interior) pts.push_back({q, p.face});
+  size_t missed = refine_points(ex, pts, c);
+  size_t k = 0;
+  for (CurvePiece& p : pieces)
+    if (p.face != kNone) {
+      for (Vec3& q : p.interior) q = pts[k++].p;
+      clean_piece(ex.mesh, crossings, p);
+    }
+  return missed;
+}
+
+// Intersection of the lines {x : (x - a) . na = 0} and {x : (x - b) . nb = 0}
+// in the 2D frame; false if they are parallel.
+bool tangent_intersection(Vec2 a, Vec2 na, Vec2 b, Vec2 nb, Vec2& x) {
+  double det = na.x * nb.y - na.y * nb.x;
+  double scale = norm(na) * norm(nb);
+  if (!(std::abs(det) > 1e-14 * scale)) return false;
+  double ra = dot(na, a), rb = dot(nb, b);
+  x = {(ra * nb.y - rb * na.y) / det, (na.x * rb - nb.x * ra) / det};
+  return true;
+}
+
+// Places a corner of the curve in face f exactly (Eq. 7): the corner is where
+// the tangents of its two branches meet. Branch points a and b are moved
+// toward the estimate and re-projected until the estimate stops moving.
+bool place_corner(Extraction& ex, uint32_t f, double c, Vec3 a3, Vec3 b3, Vec3& corner) {
+  const FaceFrame fr = face_frame(ex.mesh, f);
+  const Vec2 t0 = fr.to2d(fr.corners[0]), t1 = fr.to2d(fr.corners[1]), t2 = fr.to2d(fr.corners[2]);
+  const double scale = norm(fr.corners[1] - fr.corners[0]);
+  auto grad2 = [&](Vec3 p, double& s) {
+    double v;
+    Vec3 g;
+    ex.field.evaluate(std::span<const Vec3>(&p, 1), std::span<const uint32_t>(&f, 1),
+                      std::span<double>(&v, 1), std::span<Vec3>(&g, 1));
+    ex.evaluations += 1;
+    s = v - c;
+    Vec3 t = fr.tangential(g);
+    return Vec2{dot(t, fr.ex), dot(t, fr.ey)};
+  };
+  double sa, sb;
+  Vec2 a = fr.to2d(a3), b = fr.to2d(b3);
+  Vec2 na = grad2(a3, sa), nb = grad2(b3, sb);
+  Vec2 x;
+  if (!tangent_intersection(a, na, b, nb, x)) return false;
+  if (!inside_triangle_2d(x, t0, t1, t2, -1e-12)) return false;
+  const double lambda = 0.3;
+  for (int it = 0; it < 60; ++it) {
+    // New branch points closer to the corner, projected back onto f = c.
+    std::vector<RefinePoint> pts = {{fr.to3d(x + lambda * (a - x)), f},
+                                    {fr.to3d(x + lambda * (b - x)), f}};
+    refine_points(ex, pts, c);
+    a = fr.to2d(pts[0].p);
+    b = fr.to2d(pts[1].p);
+    na = grad2(pts[0].p, sa);
+    nb = grad2(pts[1].p, sb);
+    if (std::abs(sa) > 10 * ex.opts.refine_tolerance || std::abs(sb) > 10 * ex.opts.refine_tolerance)
+      break;
+    Vec2 xn;
+    if (!tangent_intersection(a, na, b, nb, xn)) break;
+    if (!inside_triangle_2d(xn, t0, t1, t2, -1e-12)) break;
+    double moved = norm(xn - x);
+    x = xn;
+    if (moved <= 1e-14 * scale || norm(a - x) <= 1e-12 * scale) break;
+  }
+  double sx;
+  grad2(fr.to3d(x), sx);
+  if (!(std::abs(sx) <= 100 * ex.opts.refine_tolerance)) return false;
+  corner = fr.to3d(x);
+  return true;
+}
+
+// Finds interior vertices where the curve turns sharply and places them on
+// the corner. Returns the number placed.
+size_t place_singular_points(Extraction& ex, std::vector<CurvePiece>& pieces,
+                             const std::vector<Crossing>& crossings, double c) {
+  const double cos_limit = std::cos(ex.opts.corner_angle_degrees * M_PI / 180.0);
+  struct Candidate {
+    uint32_t piece, index;  // index into interior
+  };
+  std::vector<Candidate> cands;
+  for (uint32_t pi = 0; pi < pieces.size(); ++pi) {
+    const CurvePiece& p = pieces[pi];
+    if (p.face == kNone || p.begin == kNone) continue;
+    std::vector<Vec3> pts = piece_points(p, crossings);
+    for (size_t i = 1; i + 1 < pts.size(); ++i) {
+      Vec3 u = pts[i] - pts[i - 1], v = pts[i + 1] - pts[i];
+      double nu = norm(u), nv = norm(v);
+      if (!(nu > 0 && nv > 0)) continue;
+      if (dot(u, v) < cos_limit * nu * nv) {
+        cands.push_back({pi, static_cast<uint32_t>(i - 1)});
+        ++i;  // its neighbour belongs to the same corner
+      }
+    }
+  }
+  std::vector<uint8_t> placed(cands.size(), 0);
+  std::vector<Vec3> where(cands.size());
+  ParallelOptions p = ex.par;
+  p.grain = 1;
+  parallel_for(
+      cands.size(),
+      [&](size_t b, size_t e) {
+        for (size_t k = b; k < e; ++k) {
+          const CurvePiece& pc = pieces[cands[k].piece];
+          std::vector<Vec3> pts = piece_points(pc, crossings);
+          size_t i = cands[k].index + 1;
+          placed[k] = place_corner(ex, pc.face, c, pts[i - 1], pts[i + 1], where[k]);
+        }
+      },
+      p);
+  size_t n = 0;
+  for (size_t k = 0; k < cands.size(); ++k) {
+    if (!placed[k]) continue;
+    pieces[cands[k].piece].interior[cands[k].index] = where[k];
+    ++n;
+  }
+  return n;
+}
+
+// Segment sample points used for error statistics and the tolerance mode.
+struct SegmentSamples {
+  std::vector<Vec3> points;
+  std::vector<uint32_t> faces;
+  std::vector<double> values;
+  std::vector<Vec3> grads;
+};
+
+// Tolerance mode: bisects segments until the first-order distance estimate
+// |f - c| / |grad_t f| at every sample point of every segment is <= tol.
+void enforce_tolerance(Extraction& ex, std::vector<CurvePiece>& pieces,
+                       const std::vector<Crossing>& crossings, double c) {
+  const double tol = ex.opts.tolerance;
+  const int k = std::max(2, ex.opts.error_samples_per_segment);
+  for (int round = 0; round < ex.opts.max_tolerance_rounds; ++round) {
+    SegmentSamples ss;
+    std::vector<std::pair<uint32_t, uint32_t>> seg;  // (piece, segment index)
+    for (uint32_t pi = 0; pi < pieces.size(); ++pi) {
+      const CurvePiece& p = pieces[pi];
+      if (p.face == kNone) continue;
+      std::vector<Vec3> pts = piece_points(p, crossings);
+      size_t nseg = p.begin == kNone ? pts.size() : pts.size() - 1;
+      for (size_t j = 0; j < nseg; ++j) {
+        Vec3 a = pts[j], b = pts[(j + 1) % pts.size()];
+        for (int i = 1; i < k; ++i) {
+          ss.points.push_back(lerp(a, b, double(i) / k));
+          ss.faces.push_back(p.face);
+        }
+        seg.emplace_back(pi, static_cast<uint32_t>(j));
+      }
+    }
+    ss.values.resize(ss.points.size());
+    ss.grads.resize(ss.points.size());
+    ex.evaluate(ss.points, ss.faces, ss.values, ss.grads);
+    std::vector<uint8_t> split(seg.size(), 0);
+    size_t nsplit = 0;
+    for (size_t sgi = 0; sgi < seg.size(); ++sgi) {
+      const CurvePiece& p = pieces[seg[sgi].first];
+      FaceFrame fr = face_frame(ex.mesh, p.face);
+      for (int i = 1; i < k; ++i) {
+        size_t q = sgi * (k - 1) + (i - 1);
+        double d = std::abs(ss.values[q] - c) / norm(fr.tangential(ss.grads[q]));
+        if (!(d <= tol)) {
+          split[sgi] = 1;
+          ++nsplit;
+          break;
+        }
+      }
+    }
+    if (nsplit == 0) return;
+    // Insert refined midpoints; segment j of a piece sits between points j
+    // and j+1 of piece_points, i.e. before interior index j (j-1 for loops
+    // shift by the missing begin point).
+    std::vector<RefinePoint> mids;
+    std::vector<size_t> mid_seg;
+    for (size_t sgi = 0; sgi < seg.size(); ++sgi) {
+      if (!split[sgi]) continue;
+      const CurvePiece& p = pieces[seg[sgi].first];
+      std::vector<Vec3> pts = piece_points(p, crossings);
+      uint32_t j = seg[sgi].second;
+      mids.push_back({0.5 * (pts[j] + pts[(j + 1) % pts.size()]), p.face});
+      mid_seg.push_back(sgi);
+    }
+    refine_points(ex, mids, c);
+    // Apply insertions back to front per piece so indices stay valid.
+    for (size_t r = mids.size(); r-- > 0;) {
+      const auto [pi, j] = seg[mid_seg[r]];
+      CurvePiece& p = pieces[pi];
+      size_t pos = p.begin == kNone ? j + 1 : j;  // index in interior to insert before
+      p.interior.insert(p.interior.begin() + std::min(pos, p.interior.size()), mids[r].p);
+    }
+  }
+}
+
+// Edges lying entirely at the isovalue between f > c and f < c become pieces
+// along the edge, oriented like the face on their positive side.
+void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, uint32_t iso,
+                      const std::vector<uint8_t>& edge_nan, std::vector<CurvePiece>& out) {
+  const double ztol = ex.opts.zero_tolerance;
+  for (uint32_t e = 0; e < ex.et.edges.size(); ++e) {
+    const Edge& ed = ex.et.edges[e];
+    if (edge_nan[e] || cr.vertex_crossing[ed.v0] == kNone || cr.vertex_crossing[ed.v1] == kNone)
+      continue;
+    bool all_zero = true;
+    for (int j = 0; j < ex.per_edge && all_zero; ++j)
+      all_zero = sign_of(ex.value[ex.edge_sample(e, j)] - c, ztol) == 0;
+    if (!all_zero) continue;
+    int seen_pos = 0, seen_neg = 0;
+    int first_side = 0;
+    uint32_t from = 0, to = 0;
+    const size_t nfaces = ex.et.num_edge_faces(e);
+    for (uint32_t q = ex.et.edge_face_offsets[e]; q < ex.et.edge_face_offsets[e + 1]; ++q) {
+      uint32_t f = ex.et.edge_faces[q];
+      int k = 0;
+      while (ex.et.face_edges[3 * f + k] != e) ++k;
+      // Side sign: the opposite corner, else the samples of the next edges.
+      uint32_t opp = ex.mesh.corner(f, (k + 2) % 3);
+      int side = sign_of(ex.value[opp] - c, ztol);
+      for (int kk = 1; kk <= 2 && side == 0; ++kk) {
+        uint32_t e2 = ex.et.face_edges[3 * f + (k + kk) % 3];
+        for (int j = 0; j < ex.per_edge && side == 0; ++j)
+          side = sign_of(ex.value[ex.edge_sample(e2, j)] - c, ztol);
+      }
+      if (side > 0) ++seen_pos;
+      if (side < 0) ++seen_neg;
+      if (side != 0 && first_side == 0) {
+        first_side = side;
+        uint32_t a = ex.mesh.corner(f, k), b = ex.mesh.corner(f, (k + 1) % 3);
+        from = side > 0 ? a : b;
+        to = side > 0 ? b : a;
+      }
+    }
+    bool boundary = nfaces == 1;
+    if (first_side == 0 || !((seen_pos && seen_neg) || boundary)) continue;
+    CurvePiece p;
+    p.face = kNone;
+    p.iso = iso;
+    p.begin = cr.vertex_crossing[from];
+    p.end = cr.vertex_crossing[to];
+    out.push_back(std::move(p));
+  }
+}
+
+// Joins pieces into polylines through their shared crossings (step 6).
+void chain_pieces(const std::vector<CurvePiece>& pieces, size_t piece_begin, size_t piece_end,
+                  const std::vector<Crossing>& crossings, uint32_t iso,
+                  std::vector<Polyline>& out) {
+  const size_t nc = crossings.size();
+  std::vector<uint32_t> offset(nc + 1, 0);
+  for (size_t i = piece_begin; i < piece_end; ++i) {
+    const CurvePiece& p = pieces[i];
+    if (p.begin == kNone) continue;
+    ++offset[p.begin + 1];
+    ++offset[p.end + 1];
+  }
+  for (size_t i = 0; i < nc; ++i) offset[i + 1] += offset[i];
+  std::vector<uint32_t> incident(offset[nc]);
+  std::vector<uint32_t> fill(offset.begin(), offset.end() - 1);
+  for (size_t i = piece_begin; i < piece_end; ++i) {
+    const CurvePiece& p = pieces[i];
+    if (p.begin == kNone) continue;
+    incident[fill[p.begin]++] = static_cast<uint32_t>(i);
+    incident[fill[p.end]++] = static_cast<uint32_t>(i);
+  }
+  std::vector<uint8_t> used(pieces.size(), 0);
+  auto degree = [&](uint32_t node) { return offset[node + 1] - offset[node]; };
+
+  auto append_piece = [&](Polyline& pl, const CurvePiece& p, bool forward, bool first) {
+    if (first) pl.points.push_back(crossings[forward ? p.begin : p.end].position);
+    if (forward) {
+      for (const Vec3& q : p.interior) pl.points.push_back(q), pl.faces.push_back(p.face);
+    } else {
+      for (auto it = p.interior.rbegin(); it != p.interior.rend(); ++it)
+        pl.points.push_back(*it), pl.faces.push_back(p.face);
+    }
+    pl.faces.push_back(p.face);
+    pl.points.push_back(crossings[forward ? p.end : p.begin].position);
+  };
+  // Walks from `node` along piece `first`, through degree-2 crossings.
+  auto walk = [&](uint32_t node, uint32_t first) {
+    Polyline pl;
+    pl.iso = iso;
+    uint32_t piece = first;
+    bool is_first = true;
+    for (;;) {
+      const CurvePiece& p = pieces[piece];
+      used[piece] = 1;
+      bool forward = p.begin == node;
+      append_piece(pl, p, forward, is_first);
+      is_first = false;
+      node = forward ? p.end : p.begin;
+      if (degree(node) != 2) break;
+      uint32_t next = kNone;
+      for (uint32_t q = offset[node]; q < offset[node + 1]; ++q)
+        if (!used[incident[q]]) next = incident[q];
+      if (next == kNone) {
+        // Back at the start: a loop. Drop the repeated first point.
+        pl.closed = true;
+        pl.points.pop_back();
+        break;
+      }
+      piece = next;
+    }
+    out.push_back(std::move(pl));
+  };
+  // Open polylines from crossings that are not pass-through, preferring to
+  // start where a piece begins so orientation follows the pieces.
+  for (int pass = 0; pass < 2; ++pass)
+    for (uint32_t node = 0; node < nc; ++node) {
+      if (degree(node) == 2 || degree(node) == 0) continue;
+      for (uint32_t q = offset[node]; q < offset[node + 1]; ++q) {
+        uint32_t pi = incident[q];
+        if (used[pi]) continue;
+        if (pass == 0 && pieces[pi].begin != node) continue;
+        walk(node, pi);
+      }
+    }
+  // What is left is made of loops.
+  for (size_t i = piece_begin; i < piece_end; ++i) {
+    const CurvePiece& p = pieces[i];
+    if (used[i]) continue;
+    if (p.begin == kNone) {
+      Polyline pl;
+      pl.iso = iso;
+      pl.closed = true;
+      pl.points = p.interior;
+      pl.faces.assign(p.interior.size(), p.face);
+      out.push_back(std::move(pl));
+      used[i] = 1;
+      continue;
+    }
+    walk(p.begin, static_cast<uint32_t>(i));
+  }
+}
+
+// E_avg, E_max and the distance bound over points along every segment.
+void error_statistics(Extraction& ex, const IsolineResult& r, IsolineStats& st) {
+  const int k = std::max(1, ex.opts.error_samples_per_segment);
+  SegmentSamples ss;
+  std::vector<uint32_t> iso_of;
+  for (const Polyline& pl : r.polylines) {
+    const size_t n = pl.points.size();
+    const size_t nseg = pl.closed ? n : (n == 0 ? 0 : n - 1);
+    for (size_t j = 0; j < nseg; ++j) {
+      Vec3 a = pl.points[j], b = pl.points[(j + 1) % n];
+      for (int i = 0; i < k; ++i) {
+        ss.points.push_back(lerp(a, b, double(i) / k));
+        ss.faces.push_back(pl.faces[j]);
+        iso_of.push_back(pl.iso);
+      }
+    }
+    if (!pl.closed && n > 0) {
+      ss.points.push_back(pl.points.back());
+      ss.faces.push_back(pl.faces.empty() ? kNone : pl.faces.back());
+      iso_of.push_back(pl.iso);
+    }
+  }
+  if (ss.points.empty()) return;
+  ss.values.resize(ss.points.size());
+  ss.grads.resize(ss.points.size());
+  ex.evaluate(ss.points, ss.faces, ss.values, ss.grads);
+  double sum = 0, emax = 0, dmax = 0;
+  size_t counted = 0;
+  for (size_t i = 0; i < ss.points.size(); ++i) {
+    double e = std::abs(ss.values[i] - r.isovalues[iso_of[i]]);
+    if (!std::isfinite(e)) continue;
+    sum += e;
+    emax = std::max(emax, e);
+    ++counted;
+    Vec3 g = ss.grads[i];
+    if (ss.faces[i] != kNone) g = face_frame(ex.mesh, ss.faces[i]).tangential(g);
+    double gn = norm(g);
+    if (gn > 0 && std::isfinite(gn)) dmax = std::max(dmax, e / gn);
+  }
+  st.e_avg = counted ? sum / counted : 0;
+  st.e_max = emax;
+  st.distance_bound = dmax;
+}
+
+void check_options(const IsolineOptions& o, std::span<const double> isovalues) {
+  if (isovalues.empty()) throw InvalidInput("isovalues: at least one is required");
+  for (size_t i = 0; i < isovalues.size(); ++i)
+    if (!std::isfinite(isovalues[i]))
+      throw InvalidInput("isovalue " + std::to_string(i) + " is not finite");
+  if (o.samples < 0 || o.samples > 1000)
+    throw InvalidInput("samples: " + std::to_string(o.samples) + " is outside [0, 1000]");
+  if (o.method == IsolineMethod::plm && (o.plm_subdivisions < 1 || o.plm_subdivisions > 256))
+    throw InvalidInput("plm_subdivisions: " + std::to_string(o.plm_subdivisions) +
+                       " is outside [1, 256]");
+  if (!(o.refine_tolerance > 0)) throw InvalidInput("refine_tolerance must be positive");
+  if (!(o.tolerance >= 0) || !std::isfinite(o.tolerance))
+    throw InvalidInput("tolerance must be a finite number >= 0");
+  if (!(o.zero_tolerance >= 0)) throw InvalidInput("zero_tolerance must be >= 0");
+}
+
+}  // namespace
+
+IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
+                               std::span<const double> isovalues, const IsolineOptions& opts) {
+  const auto t_start = Clock::now();
+  check_options(opts, isovalues);
+  validate_mesh(mesh);
+
+  IsolineResult result;
+  result.isovalues.assign(isovalues.begin(), isovalues.end());
+  IsolineStats& st = result.stats;
+  Extraction ex(mesh, field, opts);
+  ex.par.pool = opts.pool;
+  ex.par.max_threads = opts.threads;
+  ex.par.cancel = opts.cancel;
+  ThreadPool& pool = opts.pool ? *opts.pool : default_thread_pool();
+  st.threads = opts.threads == 0 ? pool.size() + 1 : opts.threads;
+  // The calling thread works too, but a pool of n saturates n cores.
+  st.threads = std::min<unsigned>(st.threads, pool.size() + 1);
+
+  ex.nv = mesh.num_vertices();
+  ex.per_edge = opts.method == IsolineMethod::plm ? opts.plm_subdivisions - 1 : opts.samples;
+
+  auto t0 = Clock::now();
+  ex.et = build_edge_table(mesh);
+  st.faces = mesh.num_faces();
+  st.vertices = ex.nv;
+  st.edges = ex.et.edges.size();
+  st.degenerate_faces = ex.et.num_degenerate;
+  ex.report(IsolinePhase::sampling, 0, 1);
+  sample_field(ex);
+
+  // NaN samples disable their edges and faces.
+  const size_t ne = ex.et.edges.size();
+  std::vector<uint8_t> edge_nan(ne, 0), face_nan(mesh.num_faces(), 0);
+  for (double v : ex.value)
+    if (!std::isfinite(v)) ++st.nan_points;
+  if (st.nan_points) {
+    for (size_t e = 0; e < ne; ++e) {
+      const Edge& ed = ex.et.edges[e];
+      bool bad = !std::isfinite(ex.value[ed.v0]) || !std::isfinite(ex.value[ed.v1]);
+      for (int j = 0; j < ex.per_edge && !bad; ++j)
+        bad = !std::isfinite(ex.value[ex.edge_sample(static_cast<uint32_t>(e), j)]);
+      edge_nan[e] = bad;
+    }
+    for (size_t f = 0; f < mesh.num_faces(); ++f) {
+      if (ex.et.degenerate[f]) continue;
+      for (int k = 0; k < 3; ++k)
+        if (edge_nan[ex.et.face_edges[3 * f + k]]) face_nan[f] = 1;
+      if (face_nan[f]) st.nan_faces.push_back(static_cast<uint32_t>(f));
+    }
+  }
+
+  // PLM: values at the interior grid nodes of every face, once.
+  std::vector<double> plm_interior;
+  const size_t plm_per_face =
+      opts.method == IsolineMethod::plm ? plm_interior_node_count(opts.plm_subdivisions) : 0;
+  if (plm_per_face > 0) {
+    std::vector<Vec3> pts(mesh.num_faces() * plm_per_face);
+    std::vector<uint32_t> faces(pts.size());
+    parallel_for(
+        mesh.num_faces(),
+        [&](size_t b, size_t e) {
+          std::vector<Vec3> nodes;
+          for (size_t f = b; f < e; ++f) {
+            Vec3 corners[3];
+            for (int i = 0; i < 3; ++i) corners[i] = mesh.vertex(mesh.corner(f, i));
+            plm_interior_nodes(opts.plm_subdivisions, corners, nodes);
+            std::copy(nodes.begin(), nodes.end(), pts.begin() + f * plm_per_face);
+            std::fill_n(faces.begin() + f * plm_per_face, plm_per_face, static_cast<uint32_t>(f));
+          }
+        },
+        ex.par);
+    plm_interior.resize(pts.size());
+    std::vector<Vec3> grads(pts.size());
+    ex.evaluate(pts, faces, plm_interior, grads);
+  }
+  st.seconds.sampling = seconds_since(t0);
+
+  for (uint32_t iso = 0; iso < isovalues.size(); ++iso) {
+    const double c = isovalues[iso];
+    t0 = Clock::now();
+    ex.report(IsolinePhase::crossings, iso, isovalues.size());
+    IsoCrossings cr = find_crossings(ex, c, edge_nan);
+    st.seconds.crossings += seconds_since(t0);
+
+    // Candidate faces: both signs among the boundary samples.
+    t0 = Clock::now();
+    std::vector<uint8_t> kind(mesh.num_faces(), 0);  // 1 candidate, 2 entirely at c
+    const double ztol = opts.zero_tolerance;
+    parallel_for(
+        mesh.num_faces(),
+        [&](size_t b, size_t e) {
+          for (size_t f = b; f < e; ++f) {
+            if (ex.et.degenerate[f] || face_nan[f]) continue;
+            bool pos = false, neg = false;
+            for (int k = 0; k < 3; ++k) {
+              int sg = sign_of(ex.value[mesh.corner(f, k)] - c, ztol);
+              pos |= sg > 0, neg |= sg < 0;
+              uint32_t ed = ex.et.face_edges[3 * f + k];
+              for (int j = 0; j < ex.per_edge; ++j) {
+                sg = sign_of(ex.value[ex.edge_sample(ed, j)] - c, ztol);
+                pos |= sg > 0, neg |= sg < 0;
+              }
+            }
+            kind[f] = pos && neg ? 1 : (!pos && !neg ? 2 : 0);
+          }
+        },
+        ParallelOptions{opts.pool, opts.threads, 1024, opts.cancel});
+    std::vector<uint32_t> cand;
+    for (size_t f = 0; f < mesh.num_faces(); ++f) {
+      if (kind[f] == 1) cand.push_back(static_cast<uint32_t>(f));
+      if (kind[f] == 2) ++st.faces_at_isovalue;
+    }
+    std::vector<FaceResult> face_results(cand.size());
+    ex.report(IsolinePhase::power_diagram, 0, cand.size());
+    parallel_for(
+        cand.size(),
+        [&](size_t b, size_t e) {
+          FaceWork w;
+          for (size_t i = b; i < e; ++i) {
+            uint32_t f = cand[i];
+            if (opts.method == IsolineMethod::plm) {
+              plm_face(ex, cr, f, c, iso,
+                       std::span<const double>(plm_interior).subspan(f * plm_per_face, plm_per_face),
+                       w, face_results[i]);
+            } else {
+              power_face(ex, cr, f, c, iso, w, face_results[i]);
+            }
+          }
+        },
+        ParallelOptions{opts.pool, opts.threads, 16, opts.cancel});
+    std::vector<CurvePiece> pieces;
+    for (FaceResult& fr : face_results) {
+      if (!fr.pieces.empty()) ++st.crossed_faces;
+      for (CurvePiece& p : fr.pieces) pieces.push_back(std::move(p));
+    }
+    face_results.clear();
+    st.seconds.power_diagram += seconds_since(t0);
+
+    t0 = Clock::now();
+    ex.report(IsolinePhase::refinement, iso, isovalues.size());
+    if (opts.method == IsolineMethod::power) {
+      st.unconverged_points += refine_pieces(ex, pieces, cr.crossings, c);
+      if (opts.singular_points) st.singular_points += place_singular_points(ex, pieces, cr.crossings, c);
+      if (opts.tolerance > 0) enforce_tolerance(ex, pieces, cr.crossings, c);
+    }
+    st.seconds.refinement += seconds_since(t0);
+
+    t0 = Clock::now();
+    ex.report(IsolinePhase::chaining, iso, isovalues.size());
+    zero_edge_pieces(ex, cr, c, iso, edge_nan, pieces);
+    // Move to global crossing ids.
+    const uint32_t base = static_cast<uint32_t>(result.crossings.size());
+    for (CurvePiece& p : pieces) {
+      if (p.begin != kNone) p.begin += base;
+      if (p.end != kNone) p.end += base;
+    }
+    for (const Crossing& x : cr.crossings) {
+      result.crossings.push_back(x);
+      result.crossing_iso.push_back(iso);
+    }
+    const size_t first_piece = result.pieces.size();
+    for (CurvePiece& p : pieces) result.pieces.push_back(std::move(p));
+    chain_pieces(result.pieces, first_piece, result.pieces.size(), result.crossings, iso,
+                 result.polylines);
+    st.seconds.chaining += seconds_since(t0);
+  }
+  result.edges = ex.et.edges;
+  st.crossings = result.crossings.size();
+  st.polylines = result.polylines.size();
+  for (const Polyline& pl : result.polylines) {
+    st.closed_polylines += pl.closed;
+    st.points += pl.points.size();
+  }
+  st.seconds.total = seconds_since(t_start);
+  // Error statistics are measurement, not part of the extraction's time.
+  error_statistics(ex, result, st);
+  st.field_evaluations = ex.evaluations.load();
+  ex.report(IsolinePhase::done, 1, 1);
+  return result;
+}
+
+}  // namespace isoslice

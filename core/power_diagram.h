@@ -1,0 +1,61 @@
+// The per-triangle power diagram step (paper Sections 3.2-3.3): weighted
+// sites in a triangle's local 2D frame, and the chains of power-diagram
+// edges that separate positive from negative sites.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <utility>
+#include <vector>
+
+#include "core/vec.h"
+
+namespace isoslice {
+
+/// A weighted site. `boundary_index` is the site's position in the
+/// counter-clockwise order of the triangle's boundary sites (0, 1, ...), or
+/// kInteriorSite for a site inside the triangle.
+struct PowerSite {
+  static constexpr uint32_t kInteriorSite = 0xffffffffu;
+  Vec2 position;
+  double weight = 0;     ///< Squared radius: the estimated squared distance to the isoline.
+  int8_t sign = 0;       ///< +1 or -1 (sites at the isovalue are left out by the caller).
+  uint32_t boundary_index = kInteriorSite;
+};
+
+/// A maximal chain of power-diagram edges between positive and negative
+/// sites, oriented with the positive sites on its left.
+struct PowerChain {
+  /// For an open chain: the hull edges it enters and leaves by, each as the
+  /// pair (first, second) of boundary indices in counter-clockwise order.
+  /// Entry hull edges go from a positive to a negative site, exits the other
+  /// way. Unused for closed chains.
+  uint32_t entry_first = 0, entry_second = 0;
+  uint32_t exit_first = 0, exit_second = 0;
+  bool closed = false;
+  /// Power-diagram vertices along the chain, in order (may lie outside the
+  /// triangle; the caller clips).
+  std::vector<Vec2> points;
+};
+
+struct PowerChains {
+  bool ok = false;  ///< False if the sites span less than 2 dimensions or the walk failed;
+                    ///< the caller then pairs crossings without the diagram.
+  std::vector<PowerChain> chains;
+  size_t hidden_sites = 0;  ///< Sites whose power cell is empty.
+  /// Every hull edge of the triangulation as (first, second) boundary indices
+  /// in counter-clockwise order; a hull edge skips the hidden sites between.
+  std::vector<std::pair<uint32_t, uint32_t>> hull_edges;
+  /// Interior edges of the triangulation joining two sites of the same sign,
+  /// as site indices. The diagram asserts that the region of that sign is
+  /// connected along them; sampling f on them tests that claim.
+  std::vector<std::pair<uint32_t, uint32_t>> same_sign_chords;
+};
+
+/// Builds the 2D power diagram (CGAL Regular_triangulation_2, exact
+/// predicates) of the sites and returns its positive/negative chains.
+/// Boundary sites must be in convex position along the triangle's boundary,
+/// given in counter-clockwise order of boundary_index.
+PowerChains power_bisector_chains(std::span<const PowerSite> sites);
+
+}  // namespace isoslice

@@ -1,0 +1,283 @@
+// Known answers and invariants of the power-diagram isoline extraction.
+#include "core/isolines.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <set>
+
+#include "core/edge_table.h"
+#include "core/errors.h"
+#include "core/fields/builtins.h"
+#include "core/fields/expression.h"
+#include "core/parallel.h"
+#include "core/shapes.h"
+
+namespace isoslice {
+namespace {
+
+IsolineResult run(const TriangleMesh& mesh, const std::string& expr, std::vector<double> isos,
+                  IsolineOptions opts = {}) {
+  auto field = make_expression_field(expr);
+  return extract_isolines(mesh, *field, isos, opts);
+}
+
+double max_abs_error(const IsolineResult& r, const std::string& expr) {
+  ExpressionField f(expr);
+  double e = 0;
+  for (const Polyline& pl : r.polylines)
+    for (Vec3 p : pl.points) {
+      double v;
+      Vec3 g;
+      f.evaluate({&p, 1}, {}, {&v, 1}, {&g, 1});
+      e = std::max(e, std::abs(v - r.isovalues[pl.iso]));
+    }
+  return e;
+}
+
+TEST(Isolines, PlaneCutOfSphereIsOneClosedCircle) {
+  TriangleMesh sphere = make_icosphere(4);
+  const double c = 0.3;
+  IsolineResult r = run(sphere, "z", {c});
+  ASSERT_EQ(r.polylines.size(), 1u);
+  EXPECT_TRUE(r.polylines[0].closed);
+  // The mesh is inscribed in the unit sphere: radius between the chord
+  // approximation and the exact sqrt(1 - c^2).
+  const double exact = std::sqrt(1 - c * c);
+  for (Vec3 p : r.polylines[0].points) {
+    EXPECT_NEAR(p.z, c, 1e-12);
+    double rad = std::hypot(p.x, p.y);
+    EXPECT_LE(rad, exact + 1e-9);
+    EXPECT_GE(rad, exact * 0.99);
+  }
+  EXPECT_LT(r.stats.e_max, 1e-9);  // z is linear: chords are exact
+}
+
+TEST(Isolines, SphereFunctionOnPlaneGivesCircleOfKnownRadius) {
+  TriangleMesh grid = make_grid(-1, -1, 1, 1, 16, 16);
+  const double radius = 0.61;
+  IsolineOptions opts;
+  opts.tolerance = 1e-5;
+  IsolineResult r = run(grid, "x^2 + y^2 + z^2", {radius * radius}, opts);
+  ASSERT_EQ(r.polylines.size(), 1u);
+  EXPECT_TRUE(r.polylines[0].closed);
+  for (Vec3 p : r.polylines[0].points) EXPECT_NEAR(std::hypot(p.x, p.y), radius, 1e-6);
+  EXPECT_LE(r.stats.distance_bound, 1e-5 * 1.01);
+  // Curved inside triangles: more points than crossings.
+  EXPECT_GT(r.polylines[0].points.size(), r.stats.crossings);
+}
+
+TEST(Isolines, OrientationHasPositiveSideOnTheLeft) {
+  TriangleMesh grid = make_grid(-1, -1, 1, 1, 10, 10);
+  IsolineResult r = run(grid, "x^2 + y^2", {0.25});
+  ASSERT_EQ(r.polylines.size(), 1u);
+  // f > c outside the circle: walking with the outside on the left seen
+  // from +z is clockwise, so the signed area is negative.
+  const auto& pts = r.polylines[0].points;
+  double area = 0;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    const Vec3 a = pts[i], b = pts[(i + 1) % pts.size()];
+    area += a.x * b.y - b.x * a.y;
+  }
+  EXPECT_LT(area, 0);
+  EXPECT_NEAR(std::abs(area) / 2, M_PI * 0.25, 2e-3);
+}
+
+TEST(Isolines, TorusAndEllipsoidComponentCounts) {
+  TriangleMesh sphere = make_icosphere(4);
+  // A plane through the origin cuts the sphere in one circle; the ellipsoid
+  // function's level set inside the unit sphere is one closed curve per cap.
+  IsolineResult ell = run(sphere, "x^4 + y^4 + z^4", {0.6});
+  size_t closed = 0;
+  for (const auto& pl : ell.polylines) closed += pl.closed;
+  EXPECT_EQ(ell.polylines.size(), 6u);  // one loop around each of the six axis directions
+  EXPECT_EQ(closed, 6u);
+  // A torus cut by the plane x = 0 gives two circles; by z = 0 gives two too.
+  TriangleMesh torus = make_torus(1.0, 0.3, 64, 24);
+  IsolineResult tx = run(torus, "x", {0.0});
+  EXPECT_EQ(tx.polylines.size(), 2u);
+  for (const auto& pl : tx.polylines) EXPECT_TRUE(pl.closed);
+  IsolineResult tz = run(torus, "z", {0.05});
+  EXPECT_EQ(tz.polylines.size(), 2u);
+}
+
+TEST(Isolines, CurvesAreClosedOnClosedMeshes) {
+  TriangleMesh sphere = make_icosphere(3);
+  for (const char* fn : {"bean", "stellated", "crosstorus", "mobius"}) {
+    IsolineResult r = run(sphere, fn, {0.1, 0.5});
+    for (const auto& pl : r.polylines) EXPECT_TRUE(pl.closed) << fn;
+  }
+}
+
+TEST(Isolines, EveryCrossingIsUsedExactlyTwiceOnManifoldEdges) {
+  TriangleMesh torus = make_torus(1.0, 0.4, 40, 20);
+  IsolineResult r = run(torus, "bean", {0.0, 0.5});
+  std::vector<int> begins(r.crossings.size(), 0), ends(r.crossings.size(), 0);
+  for (const CurvePiece& p : r.pieces) {
+    if (p.begin == kNoFace) continue;
+    ++begins[p.begin];
+    ++ends[p.end];
+  }
+  for (size_t i = 0; i < r.crossings.size(); ++i) {
+    EXPECT_EQ(begins[i], 1) << "crossing " << i;
+    EXPECT_EQ(ends[i], 1) << "crossing " << i;
+  }
+}
+
+TEST(Isolines, OutputIsIdenticalForOneAndTwoThreads) {
+  TriangleMesh sphere = make_icosphere(4);
+  IsolineOptions one, two;
+  one.threads = 1;
+  two.threads = 2;
+  ThreadPool pool(2);
+  two.pool = &pool;
+  IsolineResult a = run(sphere, "klein", {0.0, 0.3}, one);
+  IsolineResult b = run(sphere, "klein", {0.0, 0.3}, two);
+  ASSERT_EQ(a.polylines.size(), b.polylines.size());
+  for (size_t i = 0; i < a.polylines.size(); ++i) {
+    ASSERT_EQ(a.polylines[i].points.size(), b.polylines[i].points.size());
+    for (size_t j = 0; j < a.polylines[i].points.size(); ++j)
+      EXPECT_TRUE(a.polylines[i].points[j] == b.polylines[i].points[j]);
+  }
+}
+
+TEST(Isolines, VertexExactlyOnIsovalueGivesOneCrossing) {
+  // Grid vertex (0, 0) lies exactly on x = 0; the line passes through it.
+  TriangleMesh grid = make_grid(-1, -1, 1, 1, 4, 4);
+  IsolineResult r = run(grid, "x", {0.0});
+  ASSERT_EQ(r.polylines.size(), 1u);
+  EXPECT_FALSE(r.polylines[0].closed);
+  std::set<std::tuple<double, double>> seen;
+  for (Vec3 p : r.polylines[0].points) {
+    EXPECT_NEAR(p.x, 0, 1e-12);
+    EXPECT_TRUE(seen.insert({p.x, p.y}).second) << "duplicate point " << p.y;
+  }
+  size_t vertex_crossings = 0;
+  for (const Crossing& c : r.crossings) vertex_crossings += c.edge == kNoFace;
+  EXPECT_EQ(vertex_crossings, 5u);
+}
+
+TEST(Isolines, FaceEntirelyAtIsovalueIsCounted) {
+  TriangleMesh grid = make_grid(-1, -1, 1, 1, 3, 3);
+  IsolineResult r = run(grid, "z", {0.0});
+  EXPECT_EQ(r.stats.faces_at_isovalue, grid.num_faces());
+  EXPECT_TRUE(r.polylines.empty());
+}
+
+TEST(Isolines, OpenMeshGivesOpenPolylinesEndingOnTheBoundary) {
+  TriangleMesh cone = make_open_cone(1.0, 32, 8);
+  IsolineResult r = run(cone, "x", {0.1});
+  ASSERT_EQ(r.polylines.size(), 1u);
+  EXPECT_FALSE(r.polylines[0].closed);
+  EXPECT_NEAR(r.polylines[0].points.front().z, 0, 1e-12);
+  EXPECT_NEAR(r.polylines[0].points.back().z, 0, 1e-12);
+}
+
+TEST(Isolines, NonManifoldEdgeEndsPolylines) {
+  // Three triangles sharing the edge (0,1) along the y axis.
+  TriangleMesh m;
+  m.positions = {0, 0, 0, 0, 1, 0, 1, 0.5, 0, -1, 0.5, 0, 0, 0.5, 1};
+  m.triangles = {0, 1, 2, 1, 0, 3, 0, 1, 4};
+  IsolineResult r = run(m, "y", {0.25});
+  EXPECT_EQ(r.pieces.size(), 3u);
+  EXPECT_EQ(r.polylines.size(), 3u);
+  for (const auto& pl : r.polylines) EXPECT_FALSE(pl.closed);
+}
+
+TEST(Isolines, DegenerateFacesAreSkippedAndCounted) {
+  TriangleMesh grid = make_grid(-1, -1, 1, 1, 4, 4);
+  const uint32_t nv = static_cast<uint32_t>(grid.num_vertices());
+  grid.positions.insert(grid.positions.end(), {0, 0, 0, 1, 1, 0, 2, 2, 0});
+  grid.triangles.insert(grid.triangles.end(), {nv, nv + 1, nv + 2, 0, 0, 1});
+  IsolineResult r = run(grid, "x", {0.1});
+  EXPECT_EQ(r.stats.degenerate_faces, 2u);
+  EXPECT_EQ(r.polylines.size(), 1u);
+}
+
+TEST(Isolines, StarCuspsLandOnTheAnalyticCorners) {
+  // x^(2/3) + y^(2/3) = c has cusps at (+-c^1.5, 0) and (0, +-c^1.5).
+  TriangleMesh grid = make_grid(-1.013, -0.987, 1.021, 1.007, 24, 24);
+  const double c = 0.8, r = std::pow(c, 1.5);
+  IsolineResult res = run(grid, "star", {c});
+  ASSERT_EQ(res.polylines.size(), 1u);
+  std::vector<Vec3> cusps = {{r, 0, 0}, {-r, 0, 0}, {0, r, 0}, {0, -r, 0}};
+  for (Vec3 q : cusps) {
+    double best = INFINITY;
+    for (Vec3 p : res.polylines[0].points) best = std::min(best, norm(p - q));
+    EXPECT_LT(best, 1e-6) << "cusp at " << q.x << "," << q.y;
+  }
+  EXPECT_GE(res.stats.singular_points, 4u);
+}
+
+TEST(Isolines, HeartCornersLandOnTheAnalyticPoints) {
+  // (x^2+y^2-1)^3 - x^2 y^3 = 0 has singular points at (0, 1) and (0, -1).
+  TriangleMesh grid = make_grid(-1.51, -1.49, 1.53, 1.47, 30, 30);
+  IsolineResult res = run(grid, "heart", {0.0});
+  ASSERT_EQ(res.polylines.size(), 1u);
+  for (Vec3 q : {Vec3{0, 1, 0}, Vec3{0, -1, 0}}) {
+    double best = INFINITY;
+    for (Vec3 p : res.polylines[0].points) best = std::min(best, norm(p - q));
+    EXPECT_LT(best, 1e-6) << "corner at " << q.y;
+  }
+}
+
+TEST(Isolines, SeveralIsovaluesShareOneSampling) {
+  TriangleMesh sphere = make_icosphere(3);
+  IsolineOptions opts;
+  IsolineResult one = run(sphere, "z", {0.2}, opts);
+  IsolineResult three = run(sphere, "z", {-0.5, 0.2, 0.5}, opts);
+  EXPECT_EQ(three.polylines.size(), 3u);
+  // The middle isovalue's polyline equals the single run's.
+  const Polyline* mid = nullptr;
+  for (const auto& pl : three.polylines)
+    if (pl.iso == 1) mid = &pl;
+  ASSERT_NE(mid, nullptr);
+  ASSERT_EQ(mid->points.size(), one.polylines[0].points.size());
+  for (size_t i = 0; i < mid->points.size(); ++i) EXPECT_TRUE(mid->points[i] == one.polylines[0].points[i]);
+}
+
+TEST(Isolines, RefinedPointsLieOnTheIsoline) {
+  TriangleMesh sphere = make_icosphere(3);
+  for (const char* fn : {"torus", "bean", "klein", "conic", "quatrefoil"}) {
+    const BuiltinFunction* b = find_builtin(fn);
+    ASSERT_NE(b, nullptr);
+    IsolineResult r = run(sphere, fn, {0.5});
+    EXPECT_LT(max_abs_error(r, b->expression), 1e-6) << fn;
+  }
+}
+
+TEST(Isolines, BadInputThrowsInvalidInput) {
+  TriangleMesh grid = make_grid(-1, -1, 1, 1, 2, 2);
+  ExpressionField f("x");
+  EXPECT_THROW(extract_isolines(grid, f, std::vector<double>{}), InvalidInput);
+  EXPECT_THROW(extract_isolines(grid, f, std::vector<double>{NAN}), InvalidInput);
+  TriangleMesh bad = grid;
+  bad.triangles[4] = 999;
+  EXPECT_THROW(extract_isolines(bad, f, std::vector<double>{0.0}), InvalidInput);
+  IsolineOptions opts;
+  opts.samples = -1;
+  EXPECT_THROW(extract_isolines(grid, f, std::vector<double>{0.0}, opts), InvalidInput);
+}
+
+TEST(Isolines, NanFieldSkipsOnlyAffectedFaces) {
+  TriangleMesh grid = make_grid(-1, -1, 1, 1, 8, 8);
+  // log(x + 0.75) is NaN for x < -0.75; the isoline x = 0.25 is unaffected.
+  IsolineResult r = run(grid, "log(x + 0.75) + 0*y", {std::log(1.0)});
+  EXPECT_GT(r.stats.nan_points, 0u);
+  EXPECT_FALSE(r.stats.nan_faces.empty());
+  ASSERT_EQ(r.polylines.size(), 1u);
+  for (Vec3 p : r.polylines[0].points) EXPECT_NEAR(p.x, 0.25, 1e-9);
+}
+
+TEST(Isolines, CancelFlagStopsExtraction) {
+  TriangleMesh sphere = make_icosphere(3);
+  std::atomic<bool> cancel{true};
+  IsolineOptions opts;
+  opts.cancel = &cancel;
+  ExpressionField f("z");
+  EXPECT_THROW(extract_isolines(sphere, f, std::vector<double>{0.0}, opts), Cancelled);
+}
+
+}  // namespace
+}  // namespace isoslice
