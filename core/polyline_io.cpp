@@ -1,8 +1,8 @@
 #include "core/polyline_io.h"
 
 #include <charconv>
-#include <cstdint>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <fstream>
 #include <limits>
@@ -86,15 +86,11 @@ bool parse_iso_group(std::string_view name, uint32_t& k) {
 // Length of the valid UTF-8 sequence starting at s[i], or 0 if invalid.
 size_t utf8_sequence_length(std::string_view s, size_t i) {
   auto byte = [&](size_t k) { return static_cast<unsigned char>(s[k]); };
-  unsigned char c = byte(i);
-  size_t n;
-  uint32_t cp;
+  const unsigned char c = byte(i);
   if (c < 0x80) return 1;
-  if ((c & 0xE0) == 0xC0) { n = 2; cp = c & 0x1F; }
-  else if ((c & 0xF0) == 0xE0) { n = 3; cp = c & 0x0F; }
-  else if ((c & 0xF8) == 0xF0) { n = 4; cp = c & 0x07; }
-  else return 0;
-  if (i + n > s.size()) return 0;
+  const size_t n = (c & 0xE0) == 0xC0 ? 2 : (c & 0xF0) == 0xE0 ? 3 : (c & 0xF8) == 0xF0 ? 4 : 0;
+  if (n == 0 || i + n > s.size()) return 0;
+  uint32_t cp = c & (0x7Fu >> n);
   for (size_t k = 1; k < n; ++k) {
     if ((byte(i + k) & 0xC0) != 0x80) return 0;
     cp = (cp << 6) | (byte(i + k) & 0x3F);
@@ -105,35 +101,46 @@ size_t utf8_sequence_length(std::string_view s, size_t i) {
   return n;
 }
 
+// The two-character escape of c, or nullptr.
+const char* short_escape(unsigned char c) {
+  switch (c) {
+    case '"':
+      return "\\\"";
+    case '\\':
+      return "\\\\";
+    case '\n':
+      return "\\n";
+    case '\r':
+      return "\\r";
+    case '\t':
+      return "\\t";
+    case '\b':
+      return "\\b";
+    case '\f':
+      return "\\f";
+    default:
+      return nullptr;
+  }
+}
+
 void append_json_string(std::string& out, std::string_view s) {
   out += '"';
   for (size_t i = 0; i < s.size();) {
-    unsigned char c = static_cast<unsigned char>(s[i]);
-    switch (c) {
-      case '"': out += "\\\""; ++i; continue;
-      case '\\': out += "\\\\"; ++i; continue;
-      case '\n': out += "\\n"; ++i; continue;
-      case '\r': out += "\\r"; ++i; continue;
-      case '\t': out += "\\t"; ++i; continue;
-      case '\b': out += "\\b"; ++i; continue;
-      case '\f': out += "\\f"; ++i; continue;
-      default: break;
-    }
-    if (c < 0x20 || c == 0x7F) {
+    const unsigned char c = static_cast<unsigned char>(s[i]);
+    size_t n = 1;
+    if (const char* e = short_escape(c)) {
+      out += e;
+    } else if (c < 0x20 || c == 0x7F) {
       char buf[8];
       std::snprintf(buf, sizeof buf, "\\u%04x", c);
       out += buf;
-      ++i;
-      continue;
-    }
-    size_t n = utf8_sequence_length(s, i);
-    if (n == 0) {
+    } else if ((n = utf8_sequence_length(s, i)) == 0) {
       out += "\\ufffd";  // A stray byte of invalid UTF-8 would make the JSON invalid.
-      ++i;
+      n = 1;
     } else {
       out.append(s.substr(i, n));
-      i += n;
     }
+    i += n;
   }
   out += '"';
 }
@@ -173,11 +180,14 @@ class JsonWriter {
   }
   void value(double v) {
     scalar();
-    if (std::isfinite(v)) append_double(out_, v);
-    else out_ += "null";  // JSON has no NaN or infinity.
+    if (std::isfinite(v)) {
+      append_double(out_, v);
+    } else {
+      out_ += "null";  // JSON has no NaN or infinity.
+    }
   }
   template <class Int>
-    requires std::is_integral_v<Int>
+  requires std::is_integral_v<Int>
   void value(Int v) {
     scalar();
     if constexpr (std::is_signed_v<Int>) {
@@ -244,8 +254,10 @@ class JsonWriter {
 
 const char* method_name(IsolineMethod method) {
   switch (method) {
-    case IsolineMethod::power: return "power";
-    case IsolineMethod::plm: return "plm";
+    case IsolineMethod::power:
+      return "power";
+    case IsolineMethod::plm:
+      return "plm";
   }
   return "unknown";
 }
@@ -319,12 +331,16 @@ PolylineFile parse_polylines_obj(const std::string& text) {
   PolylineFile file;
   std::vector<Vec3> vertices;
   uint32_t iso = 0;
+  size_t line_no = 0;
   auto note_iso = [&](uint32_t k) {
+    // A hostile "o iso_4000000000" must not allocate gigabytes.
+    constexpr uint32_t kMaxIsovalues = 1u << 20;
+    if (k >= kMaxIsovalues)
+      parse_error(line_no, "isovalue index " + std::to_string(k) + " too large");
     if (k >= file.isovalues.size())
       file.isovalues.resize(size_t{k} + 1, std::numeric_limits<double>::quiet_NaN());
   };
 
-  size_t line_no = 0;
   std::string_view rest = text;
   while (!rest.empty()) {
     size_t nl = rest.find('\n');
@@ -363,7 +379,8 @@ PolylineFile parse_polylines_obj(const std::string& text) {
       for (std::string_view tok = next_token(s); !tok.empty(); tok = next_token(s)) {
         tok = tok.substr(0, tok.find('/'));  // "v/vt": the vertex part.
         int64_t i = 0;
-        if (!parse_int(tok, i) || i == 0) parse_error(line_no, "bad index '" + std::string(tok) + "'");
+        if (!parse_int(tok, i) || i == 0)
+          parse_error(line_no, "bad index '" + std::string(tok) + "'");
         // Negative indices count back from the last vertex read so far.
         int64_t n = static_cast<int64_t>(vertices.size());
         int64_t zero_based = i > 0 ? i - 1 : n + i;
@@ -375,7 +392,7 @@ PolylineFile parse_polylines_obj(const std::string& text) {
       if (idx.empty()) parse_error(line_no, "'l' without indices");
       Polyline p;
       p.iso = iso;
-      if (idx.size() >= 3 && idx.front() == idx.back()) {
+      if (idx.size() >= 2 && idx.front() == idx.back()) {
         p.closed = true;
         idx.pop_back();
       }
@@ -405,8 +422,10 @@ std::string stats_json(const IsolineResult& r, const StatsInfo& info) {
   w.key("field_description").value(info.field_description);
   w.key("method").value(method_name(info.method));
   // Each method has its own sampling parameter; the other one is unused.
-  if (info.method == IsolineMethod::plm) w.key("plm_subdivisions").value(info.plm_subdivisions);
-  else w.key("samples").value(info.samples);
+  if (info.method == IsolineMethod::plm)
+    w.key("plm_subdivisions").value(info.plm_subdivisions);
+  else
+    w.key("samples").value(info.samples);
   w.key("tolerance").value(info.tolerance);
   w.key("normalized").value(info.normalized);
 
@@ -432,7 +451,8 @@ std::string stats_json(const IsolineResult& r, const StatsInfo& info) {
   w.key("nan_faces_total").value(st.nan_faces.size());
   w.key("nan_faces_truncated").value(st.nan_faces.size() > kStatsMaxNanFaces);
   w.key("nan_faces").begin_array();
-  for (size_t i = 0; i < st.nan_faces.size() && i < kStatsMaxNanFaces; ++i) w.value(st.nan_faces[i]);
+  for (size_t i = 0; i < st.nan_faces.size() && i < kStatsMaxNanFaces; ++i)
+    w.value(st.nan_faces[i]);
   w.end_array();
   w.key("field_evaluations").value(st.field_evaluations);
   w.key("threads").value(st.threads);

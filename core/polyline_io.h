@@ -35,8 +35,8 @@ struct PolylineFile {
   /// index named by a group but without such a comment.
   std::vector<double> isovalues;
   /// In file order. `iso` comes from the enclosing `o iso_<k>` group (0 before
-  /// any group); a line whose last index equals its first, with at least three
-  /// indices, is a closed polyline and the repeated index is dropped. `faces`
+  /// any group); a line whose last index repeats its first is a closed
+  /// polyline, and the repeated index is dropped. `faces`
   /// stays empty: OBJ does not carry it.
   std::vector<Polyline> polylines;
 };
@@ -54,14 +54,14 @@ PolylineFile read_polylines_obj(const std::string& path);
 
 /// What the stats JSON records about the job besides the result itself.
 struct StatsInfo {
-  std::string mesh;            ///< Mesh file path or other description.
-  std::string field;           ///< The field as the user gave it (name or expression).
+  std::string mesh;               ///< Mesh file path or other description.
+  std::string field;              ///< The field as the user gave it (name or expression).
   std::string field_description;  ///< Field::description(), e.g. the expanded expression.
   IsolineMethod method = IsolineMethod::power;
-  int samples = 0;             ///< Steiner points per edge (power only; written only then).
-  int plm_subdivisions = 1;    ///< Edge subdivisions (plm only; written only then).
-  double tolerance = 0;        ///< Geometric tolerance (0 = off).
-  bool normalized = false;     ///< Mesh mapped into [-1, 1]^3 before extraction.
+  int samples = 0;           ///< Steiner points per edge (power only; written only then).
+  int plm_subdivisions = 1;  ///< Edge subdivisions (plm only; written only then).
+  double tolerance = 0;      ///< Geometric tolerance (0 = off).
+  bool normalized = false;   ///< Mesh mapped into [-1, 1]^3 before extraction.
 };
 
 /// Longest nan_faces list written out; the full count is always written.

@@ -1,6 +1,7 @@
 #include "core/polyline_io.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cctype>
 #include <cmath>
@@ -10,8 +11,6 @@
 #include <limits>
 #include <sstream>
 #include <string>
-
-#include <unistd.h>
 
 #include "core/errors.h"
 
@@ -127,6 +126,22 @@ TEST(PolylineObj, ClosedLoopRepeatsItsFirstIndexOnly) {
   EXPECT_EQ(back.polylines[1].points.size(), 3u);
 }
 
+TEST(PolylineObj, TinyLoopsRoundTrip) {
+  IsolineResult r;
+  r.isovalues = {0};
+  Polyline two, one;
+  two.closed = one.closed = true;
+  two.points = {{0, 0, 0}, {1, 0, 0}};
+  one.points = {{2, 0, 0}};
+  r.polylines = {two, one};
+  PolylineFile back = parse_polylines_obj(polylines_obj_string(r));
+  ASSERT_EQ(back.polylines.size(), 2u);
+  EXPECT_TRUE(back.polylines[0].closed);
+  EXPECT_EQ(back.polylines[0].points.size(), 2u);
+  EXPECT_TRUE(back.polylines[1].closed);
+  EXPECT_EQ(back.polylines[1].points.size(), 1u);
+}
+
 TEST(PolylineObj, RejectsIsoIndexOutOfRange) {
   IsolineResult r;
   r.isovalues = {0};
@@ -171,6 +186,7 @@ TEST(PolylineObjRead, MalformedInputNamesTheLine) {
   EXPECT_THROW(parse_polylines_obj("v 0 0 0\nl 0\n"), InvalidInput);
   EXPECT_THROW(parse_polylines_obj("v 0 0 0\nl\n"), InvalidInput);
   EXPECT_THROW(read_polylines_obj("/nonexistent-dir/lines.obj"), IoError);
+  EXPECT_THROW(parse_polylines_obj("o iso_4000000000\n"), InvalidInput);
 }
 
 // ---- JSON -----------------------------------------------------------------
@@ -315,14 +331,46 @@ TEST(StatsJson, HasEveryKeyAndIsValid) {
   r.stats.e_max = 2.5e-7;
   std::string json = stats_json(r, sample_info());
   EXPECT_TRUE(valid_json(json)) << json;
-  for (const char* key :
-       {"mesh", "field", "field_description", "method", "samples", "tolerance", "normalized",
-        "isovalues", "faces", "vertices", "edges", "crossed_faces", "polylines",
-        "closed_polylines", "points", "degenerate_faces", "faces_at_isovalue", "crossings",
-        "singular_points", "hidden_components", "unresolved_regions", "unconverged_points",
-        "nan_points", "nan_faces", "nan_faces_total", "nan_faces_truncated", "field_evaluations",
-        "threads", "seconds", "sampling", "power_diagram", "refinement", "chaining", "total",
-        "e_avg", "e_max", "distance_bound", "per_isovalue", "iso", "value"}) {
+  for (const char* key : {"mesh",
+                          "field",
+                          "field_description",
+                          "method",
+                          "samples",
+                          "tolerance",
+                          "normalized",
+                          "isovalues",
+                          "faces",
+                          "vertices",
+                          "edges",
+                          "crossed_faces",
+                          "polylines",
+                          "closed_polylines",
+                          "points",
+                          "degenerate_faces",
+                          "faces_at_isovalue",
+                          "crossings",
+                          "singular_points",
+                          "hidden_components",
+                          "unresolved_regions",
+                          "unconverged_points",
+                          "nan_points",
+                          "nan_faces",
+                          "nan_faces_total",
+                          "nan_faces_truncated",
+                          "field_evaluations",
+                          "threads",
+                          "seconds",
+                          "sampling",
+                          "power_diagram",
+                          "refinement",
+                          "chaining",
+                          "total",
+                          "e_avg",
+                          "e_max",
+                          "distance_bound",
+                          "per_isovalue",
+                          "iso",
+                          "value"}) {
     // Appended piecewise: GCC 12 warns falsely (-Wrestrict) on "..." + std::string.
     std::string needle = "\"";
     needle += key;

@@ -126,8 +126,7 @@ double parse_finite_double(std::string_view flag, std::string_view text) {
   return v;
 }
 
-long long parse_integer(std::string_view flag, std::string_view text, long long lo,
-                        long long hi) {
+long long parse_integer(std::string_view flag, std::string_view text, long long lo, long long hi) {
   long long v = 0;
   auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
   if (text.empty() || ec != std::errc() || end != text.data() + text.size())
@@ -143,10 +142,9 @@ std::vector<double> parse_isovalues(std::string_view flag, std::string_view text
   size_t start = 0;
   while (true) {
     size_t comma = text.find(',', start);
-    std::string_view item = text.substr(start, comma == std::string_view::npos ? text.npos
-                                                                               : comma - start);
-    if (item.empty())
-      throw UsageError(std::string(flag) + ": empty value in " + in_quotes(text));
+    std::string_view item =
+        text.substr(start, comma == std::string_view::npos ? text.npos : comma - start);
+    if (item.empty()) throw UsageError(std::string(flag) + ": empty value in " + in_quotes(text));
     values.push_back(parse_finite_double(flag, item));
     if (comma == std::string_view::npos) break;
     start = comma + 1;
@@ -179,9 +177,12 @@ const std::vector<FlagDef>& extract_flags() {
        }},
       {"--method", true,
        [](JobSpec& s, std::string_view v) {
-         if (v == "power") s.method = IsolineMethod::power;
-         else if (v == "plm") s.method = IsolineMethod::plm;
-         else throw UsageError("--method: " + in_quotes(v) + " is not one of power, plm");
+         if (v == "power")
+           s.method = IsolineMethod::power;
+         else if (v == "plm")
+           s.method = IsolineMethod::plm;
+         else
+           throw UsageError("--method: " + in_quotes(v) + " is not one of power, plm");
        }},
       {"--plm-subdivisions", true,
        [](JobSpec& s, std::string_view v) {
@@ -239,16 +240,15 @@ std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args) 
     flag->apply(spec, value);
   }
 
-  for (auto [value_missing, name] :
-       {std::pair{spec.mesh_path.empty(), "--mesh FILE"},
-        {spec.field.empty(), "--field EXPR_OR_NAME"},
-        {spec.isovalues.empty(), "--iso C[,C...]"},
-        {spec.out_path.empty(), "--out LINES.obj"}}) {
+  for (auto [value_missing, name] : {std::pair{spec.mesh_path.empty(), "--mesh FILE"},
+                                     {spec.field.empty(), "--field EXPR_OR_NAME"},
+                                     {spec.isovalues.empty(), "--iso C[,C...]"},
+                                     {spec.out_path.empty(), "--out LINES.obj"}}) {
     if (value_missing)
-      throw UsageError(std::string("extract: missing ") + name + " (see 'isoslice extract --help')");
+      throw UsageError(std::string("extract: missing ") + name +
+                       " (see 'isoslice extract --help')");
   }
-  if (spec.out_path == spec.stats_path)
-    throw UsageError("--out and --stats name the same file");
+  if (spec.out_path == spec.stats_path) throw UsageError("--out and --stats name the same file");
   // Each method has its own sampling flag; the other one would be ignored.
   auto given = [&](std::string_view flag) {
     return std::find(seen.begin(), seen.end(), flag) != seen.end();
@@ -286,7 +286,8 @@ std::unique_ptr<ExpressionField> make_field(const std::string& text) {
     if (is_identifier(text))
       throw InvalidInput("--field: " + in_quotes(text) +
                          " is not a built-in function (see 'isoslice functions') nor a valid "
-                         "expression: " + e.what());
+                         "expression: " +
+                         e.what());
     throw InvalidInput(std::string("--field: ") + e.what());
   }
 }
@@ -343,12 +344,12 @@ void print_summary(const JobSpec& spec, const JobOutcome& job) {
     std::printf("method  power, %d samples per edge\n", spec.samples);
   std::printf("result  %zu crossed faces, %zu polylines (%zu closed), %zu points\n",
               st.crossed_faces, st.polylines, st.closed_polylines, st.points);
-  std::printf("error   E_avg %.3g, E_max %.3g (|f - c| along the segments)\n", st.e_avg,
-              st.e_max);
+  std::printf("error   E_avg %.3g, E_max %.3g (|f - c| along the segments)\n", st.e_avg, st.e_max);
   std::printf("time    %.3f s extraction on %u threads, %.3f s reading\n", st.seconds.total,
               st.threads, job.seconds_reading);
   // Counts that mean part of the surface was not handled as asked.
-  if (st.degenerate_faces) std::printf("note    %zu zero-area faces skipped\n", st.degenerate_faces);
+  if (st.degenerate_faces)
+    std::printf("note    %zu zero-area faces skipped\n", st.degenerate_faces);
   if (st.nan_points)
     std::printf("note    f is NaN or infinite at %zu samples; %zu faces skipped\n", st.nan_points,
                 st.nan_faces.size());
