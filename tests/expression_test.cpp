@@ -223,6 +223,9 @@ TEST(Expression, OtherPowersOfNegativeBasesAreNaN) {
   EXPECT_TRUE(std::isnan(value_of("x^pi", {-1, 0, 0})));
   EXPECT_TRUE(std::isnan(value_of("pow(x, y)", {-1, 0.5, 0})));
   EXPECT_EQ(value_of("pow(x, y)", {-2, 3, 0}), -8);  // std::pow at an integral exponent
+  // A tiny exponent is not mistaken for 0 (or 0/q).
+  EXPECT_EQ(value_of("x^1e-13", {0, 0, 0}), 0);
+  EXPECT_TRUE(std::isnan(value_of("x^1e-13", {-1, 0, 0})));
 }
 
 TEST(Expression, StarAndHeartEvaluateAtNegativeCoordinates) {

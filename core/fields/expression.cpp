@@ -129,7 +129,8 @@ Exponent classify_exponent(double e) {
   const double tol = 1e-12 * std::max(1.0, std::fabs(e));
   if (std::fabs(e) <= 1e9) {
     double n = std::round(e);
-    if (std::fabs(e - n) <= tol) {
+    // Exponent 0 only when exact: x^1e-13 is not the constant 1.
+    if (std::fabs(e - n) <= tol && (n != 0 || e == 0)) {
       r.kind = Exponent::kInteger;
       r.p = static_cast<int32_t>(n);
       return r;
@@ -139,7 +140,7 @@ Exponent classify_exponent(double e) {
     // The smallest odd denominator wins, so p/q comes out in lowest terms.
     for (int32_t q = 3; q <= 99; q += 2) {
       double p = std::round(e * q);
-      if (std::fabs(p / q - e) <= tol) {
+      if (p != 0 && std::fabs(p / q - e) <= tol) {
         r.kind = Exponent::kRational;
         r.p = static_cast<int32_t>(p);
         r.q = q;
