@@ -10,9 +10,9 @@ add_library(isoslice_base STATIC
 )
 target_include_directories(isoslice_base PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(isoslice_base PUBLIC Threads::Threads PRIVATE isoslice_warnings)
-
-find_package(OpenMesh REQUIRED)
-target_link_libraries(isoslice_base PRIVATE OpenMeshCore)
+# Mesh files are read by our own readers (core/mesh_io.cpp): OpenMesh's
+# importers read coordinates as float and drop some faces, and every face and
+# bit must survive for us.
 
 # isoslice_core: the isoline algorithms. CGAL stays inside these .cpp files.
 find_package(CGAL REQUIRED)

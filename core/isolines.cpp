@@ -6,8 +6,6 @@
 #include <chrono>
 #include <cmath>
 #include <numeric>
-#include <cstdio>
-#include <cstdlib>
 
 #include "core/edge_table.h"
 #include "core/errors.h"
@@ -107,6 +105,7 @@ struct Extraction {
   EdgeTable et;
   ParallelOptions par;
   std::atomic<size_t> evaluations{0};
+  double distance_target = 0;  // refinement stops within this distance (model units)
 
   // Samples: vertex v is sample v; interior sample k of the edge table is
   // sample nv + k. Edge e's interior samples are [sample_offset[e],
@@ -119,10 +118,19 @@ struct Extraction {
   Extraction(const TriangleMesh& m, const Field& f, const IsolineOptions& o)
       : mesh(m), field(f), opts(o) {}
 
-  uint32_t edge_sample(uint32_t e, int j) const {
-    return static_cast<uint32_t>(nv + static_cast<size_t>(e) * per_edge + j);
+  // Interior samples per edge, CSR: edge e owns [sample_offset[e],
+  // sample_offset[e+1]) of sample_param (t along the edge, increasing).
+  // Uniform at first; the hidden-crossing search adds samples.
+  std::vector<uint32_t> sample_offset;
+  std::vector<double> sample_param;
+
+  int edge_sample_count(uint32_t e) const {
+    return static_cast<int>(sample_offset[e + 1] - sample_offset[e]);
   }
-  double sample_t(int j) const { return double(j + 1) / double(per_edge + 1); }
+  uint32_t edge_sample(uint32_t e, int j) const {
+    return static_cast<uint32_t>(nv + sample_offset[e] + j);
+  }
+  double sample_t(uint32_t e, int j) const { return sample_param[sample_offset[e] + j]; }
   Vec3 edge_point(uint32_t e, double t) const {
     const Edge& ed = et.edges[e];
     return lerp(mesh.vertex(ed.v0), mesh.vertex(ed.v1), t);
@@ -213,7 +221,11 @@ size_t refine_points(Extraction& ex, std::vector<RefinePoint>& pts, double c) {
         s[i] = sv;
         g[i] = agrad[k];
         step[i] = 1.0;
-        if (std::abs(sv) > target) next.push_back(i);
+        // Near a vanishing gradient a tiny |f - c| can still be far from the
+        // curve, so the first-order distance must be small too.
+        double gn = norm(g[i]);
+        bool far = gn > 0 && std::abs(sv) > ex.distance_target * gn;
+        if (std::abs(sv) > target || far) next.push_back(i);
       } else {
         step[i] *= 0.5;
         if (step[i] > 1e-8) next.push_back(i);
@@ -264,7 +276,13 @@ struct FacePieces {
 
 void sample_field(Extraction& ex) {
   const size_t ne = ex.et.edges.size();
-  const size_t total = ex.nv + ne * ex.per_edge;
+  ex.sample_offset.resize(ne + 1);
+  for (size_t e = 0; e <= ne; ++e) ex.sample_offset[e] = static_cast<uint32_t>(e * ex.per_edge);
+  ex.sample_param.resize(ne * ex.per_edge);
+  for (size_t e = 0; e < ne; ++e)
+    for (int j = 0; j < ex.per_edge; ++j)
+      ex.sample_param[e * ex.per_edge + j] = double(j + 1) / double(ex.per_edge + 1);
+  const size_t total = ex.nv + ex.sample_param.size();
   std::vector<Vec3> pts(total);
   std::vector<uint32_t> faces(total);
   ParallelOptions p = ex.par;
@@ -282,10 +300,11 @@ void sample_field(Extraction& ex) {
       ne,
       [&](size_t b, size_t e) {
         for (size_t ed = b; ed < e; ++ed) {
+          const uint32_t edge = static_cast<uint32_t>(ed);
           uint32_t face = ex.et.edge_faces[ex.et.edge_face_offsets[ed]];
-          for (int j = 0; j < ex.per_edge; ++j) {
-            uint32_t id = ex.edge_sample(static_cast<uint32_t>(ed), j);
-            pts[id] = ex.edge_point(static_cast<uint32_t>(ed), ex.sample_t(j));
+          for (int j = 0; j < ex.edge_sample_count(edge); ++j) {
+            uint32_t id = ex.edge_sample(edge, j);
+            pts[id] = ex.edge_point(edge, ex.sample_t(edge, j));
             faces[id] = face;
           }
         }
@@ -294,6 +313,131 @@ void sample_field(Extraction& ex) {
   ex.value.resize(total);
   ex.grad.resize(total);
   ex.evaluate(pts, faces, ex.value, ex.grad);
+}
+
+// Finds isoline crossings that the uniform samples step over: where f along
+// an edge turns between two samples (its derivative changes sign), the
+// extremum is estimated from the cubic Hermite interpolant of the two
+// samples' values and slopes, evaluated, and added as a sample when some
+// isovalue separates it from both neighbours. Two rounds catch a second dip
+// inside the first. Returns the number of samples added.
+size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isovalues) {
+  const size_t ne = ex.et.edges.size();
+  size_t added_total = 0;
+  for (int round = 0; round < 2; ++round) {
+    struct Candidate {
+      uint32_t edge;
+      int after;  // insert after interior index `after` (-1: after v0)
+      double t;
+    };
+    std::vector<Candidate> cands;
+    for (uint32_t e = 0; e < ne; ++e) {
+      const Edge& ed = ex.et.edges[e];
+      const Vec3 dir = ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0);
+      const int n = ex.edge_sample_count(e);
+      auto id_at = [&](int k) { return k == 0 ? ed.v0 : (k == n + 1 ? ed.v1 : ex.edge_sample(e, k - 1)); };
+      auto t_at = [&](int k) { return k == 0 ? 0.0 : (k == n + 1 ? 1.0 : ex.sample_t(e, k - 1)); };
+      for (int k = 0; k <= n; ++k) {
+        uint32_t ia = id_at(k), ib = id_at(k + 1);
+        double fa = ex.value[ia], fb = ex.value[ib];
+        double h = t_at(k + 1) - t_at(k);
+        double da = dot(ex.grad[ia], dir) * h, db = dot(ex.grad[ib], dir) * h;
+        if (!(std::isfinite(fa) && std::isfinite(fb) && std::isfinite(da) && std::isfinite(db)))
+          continue;
+        if (!(da * db < 0)) continue;
+        // Some isovalue between the endpoints' side and the turning side?
+        bool relevant = false;
+        for (double c : isovalues) {
+          int sa = sign_of(fa - c, 0), sb = sign_of(fb - c, 0);
+          if (sa == sb && sa != 0 && ((sa > 0) == (da < 0))) relevant = true;
+        }
+        if (!relevant) continue;
+        // Root in (0, 1) of the Hermite derivative: a u^2 + b u + c.
+        double qa = 6 * (fa - fb) + 3 * (da + db), qb = -6 * (fa - fb) - 4 * da - 2 * db, qc = da;
+        double u = 0.5;
+        if (std::abs(qa) > 1e-300) {
+          double disc = qb * qb - 4 * qa * qc;
+          if (disc >= 0) {
+            double sq = std::sqrt(disc);
+            double u1 = (-qb - sq) / (2 * qa), u2 = (-qb + sq) / (2 * qa);
+            u = (u1 > 0 && u1 < 1) ? u1 : u2;
+          }
+        } else if (std::abs(qb) > 1e-300) {
+          u = -qc / qb;
+        }
+        if (!(u > 1e-6 && u < 1 - 1e-6)) u = 0.5;
+        cands.push_back({e, k - 1, t_at(k) + u * h});
+      }
+    }
+    if (cands.empty()) break;
+    std::vector<Vec3> pts(cands.size());
+    std::vector<uint32_t> faces(cands.size());
+    for (size_t i = 0; i < cands.size(); ++i) {
+      pts[i] = ex.edge_point(cands[i].edge, cands[i].t);
+      faces[i] = ex.et.edge_faces[ex.et.edge_face_offsets[cands[i].edge]];
+    }
+    std::vector<double> vals(cands.size());
+    std::vector<Vec3> grads(cands.size());
+    ex.evaluate(pts, faces, vals, grads);
+    // Keep those that change sign for some isovalue, then rebuild the CSR.
+    std::vector<uint32_t> count(ne, 0);
+    std::vector<uint8_t> keep(cands.size(), 0);
+    for (size_t i = 0; i < cands.size(); ++i) {
+      const Candidate& cd = cands[i];
+      const Edge& ed = ex.et.edges[cd.edge];
+      const int n = ex.edge_sample_count(cd.edge);
+      uint32_t ia = cd.after < 0 ? ed.v0 : ex.edge_sample(cd.edge, cd.after);
+      uint32_t ib = cd.after + 1 >= n ? ed.v1 : ex.edge_sample(cd.edge, cd.after + 1);
+      for (double c : isovalues) {
+        int sa = sign_of(ex.value[ia] - c, 0), sm = sign_of(vals[i] - c, 0);
+        if (std::isfinite(vals[i]) && sa != 0 && sm != sa && sign_of(ex.value[ib] - c, 0) == sa)
+          keep[i] = 1;
+      }
+      count[cd.edge] += keep[i];
+    }
+    size_t added = 0;
+    for (uint8_t k : keep) added += k;
+    if (added == 0) break;
+    added_total += added;
+    std::vector<uint32_t> new_offset(ne + 1, 0);
+    for (size_t e = 0; e < ne; ++e)
+      new_offset[e + 1] = new_offset[e] + (ex.sample_offset[e + 1] - ex.sample_offset[e]) + count[e];
+    std::vector<double> new_param(new_offset[ne]);
+    std::vector<double> new_value(ex.nv + new_offset[ne]);
+    std::vector<Vec3> new_grad(new_value.size());
+    std::copy_n(ex.value.begin(), ex.nv, new_value.begin());
+    std::copy_n(ex.grad.begin(), ex.nv, new_grad.begin());
+    size_t ci = 0;
+    for (uint32_t e = 0; e < ne; ++e) {
+      uint32_t out = new_offset[e];
+      const int n = ex.edge_sample_count(e);
+      // Candidates are in (edge, after) order; merge them in.
+      auto emit_candidates_after = [&](int after) {
+        while (ci < cands.size() && cands[ci].edge == e && cands[ci].after == after) {
+          if (keep[ci]) {
+            new_param[out] = cands[ci].t;
+            new_value[ex.nv + out] = vals[ci];
+            new_grad[ex.nv + out] = grads[ci];
+            ++out;
+          }
+          ++ci;
+        }
+      };
+      emit_candidates_after(-1);
+      for (int j = 0; j < n; ++j) {
+        new_param[out] = ex.sample_t(e, j);
+        new_value[ex.nv + out] = ex.value[ex.edge_sample(e, j)];
+        new_grad[ex.nv + out] = ex.grad[ex.edge_sample(e, j)];
+        ++out;
+        emit_candidates_after(j);
+      }
+    }
+    ex.sample_offset.swap(new_offset);
+    ex.sample_param.swap(new_param);
+    ex.value.swap(new_value);
+    ex.grad.swap(new_grad);
+  }
+  return added_total;
 }
 
 // ---------------------------------------------------------------------------
@@ -340,8 +484,9 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
       last_t = t, last_s = s, last_sign = sg;
     };
     visit(0.0, ex.value[ed.v0] - c);
-    for (int j = 0; j < ex.per_edge; ++j)
-      visit(ex.sample_t(j), ex.value[ex.edge_sample(static_cast<uint32_t>(e), j)] - c);
+    const uint32_t edge = static_cast<uint32_t>(e);
+    for (int j = 0; j < ex.edge_sample_count(edge); ++j)
+      visit(ex.sample_t(edge, j), ex.value[ex.edge_sample(edge, j)] - c);
     visit(1.0, ex.value[ed.v1] - c);
   }
   for (size_t e = 0; e < ne; ++e) out.edge_crossing_offset[e + 1] += out.edge_crossing_offset[e];
@@ -439,7 +584,7 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
     uint32_t e = ex.et.face_edges[3 * f + k];
     bool rev = ex.et.reversed(ex.mesh, f, k);
     uint32_t c0 = cr.edge_crossing_offset[e], c1 = cr.edge_crossing_offset[e + 1];
-    const int n = ex.per_edge;
+    const int n = ex.edge_sample_count(e);
     // Merge samples and crossings by parameter along the face's direction.
     int j = 0;
     uint32_t ci = 0, nc = c1 - c0;
@@ -451,15 +596,15 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
       if (j >= n) take_sample = false;
       else if (ci >= nc) take_sample = true;
       else
-        take_sample = face_t(ex.sample_t(sample_at(j))) <=
+        take_sample = face_t(ex.sample_t(e, sample_at(j))) <=
                       face_t(cr.crossings[crossing_at(ci)].t);
       BoundaryItem it;
       if (take_sample) {
         int jj = sample_at(j++);
         it.side = k;
-        it.t = face_t(ex.sample_t(jj));
+        it.t = face_t(ex.sample_t(e, jj));
         it.sample = ex.edge_sample(e, jj);
-        it.pos = ex.edge_point(e, ex.sample_t(jj));
+        it.pos = ex.edge_point(e, ex.sample_t(e, jj));
         it.sign = sign_of(ex.value[it.sample] - c, ztol);
       } else {
         it.crossing = crossing_at(ci++);
@@ -631,13 +776,8 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
       pc = build();
     }
   }
-  static const long dbg_face = getenv("ISO_DBG_FACE") ? atol(getenv("ISO_DBG_FACE")) : -1;
-  if ((long)f == dbg_face) {
-    fprintf(stderr, "face %zu events %zu ok %d chords %zu hidden %zu scale %g\n", f, w.events.size(), pc.ok, pc.same_sign_chords.size(), pc.hidden_sites, weight_scale);
-    for (auto& st : sites) fprintf(stderr, "  site (%.5f,%.5f) r=%.5f s=%d b=%u\n", fr.to3d(st.position).x, fr.to3d(st.position).y, std::sqrt(st.weight), st.sign, st.boundary_index);
-  }
-  if (w.events.size() >= 4) {
-    for (int round = 0; round < 3 && pc.ok; ++round) {
+  if (ambiguous) {
+    for (int round = 0; round < 4 && pc.ok; ++round) {
       std::vector<Vec3> probe;
       std::vector<int8_t> probe_sign;
       constexpr int kPerChord = 15;
@@ -658,33 +798,22 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
         double sv = pv[q] - c;
         int sg = sign_of(sv, ex.opts.zero_tolerance);
         if (sg == 0 || sg == probe_sign[q] || !std::isfinite(sv)) continue;
-        // One contradicting sample per chord is enough.
-        size_t chord_end = (q / kPerChord + 1) * kPerChord;
         PowerSite site;
         site.position = fr.to2d(probe[q]);
-        double gt = norm(fr.tangential(pg[q]));
-        double r = std::abs(sv) / gt;
+        double r = std::abs(sv) / norm(fr.tangential(pg[q]));
         double d_opp = INFINITY;
         for (const PowerSite& o : sites)
           if (o.sign != sg) d_opp = std::min(d_opp, norm(o.position - site.position));
         if (!std::isfinite(r)) r = 0.5 * d_opp;
-        r = std::min(r, d_opp);
-        site.weight = r * r;
+        site.weight = std::pow(std::min(r, d_opp), 2);
         site.sign = static_cast<int8_t>(sg);
         sites.push_back(site);
         added = true;
-        q = chord_end - 1;
+        q = (q / kPerChord + 1) * kPerChord - 1;  // one contradiction per chord
       }
       if (!added) break;
-      pc = power_bisector_chains(sites);
+      pc = build();
     }
-  }
-
-  if ((long)f == dbg_face) {
-    for (auto& e : w.events) fprintf(stderr, " event gap %u start %d crossing %u\n", e.gap, e.start, e.crossing);
-    for (auto& ch : pc.chains) fprintf(stderr, " chain closed %d entry %u-%u exit %u-%u npts %zu\n", ch.closed, ch.entry_first, ch.entry_second, ch.exit_first, ch.exit_second, ch.points.size());
-    for (auto& h : pc.hull_edges) fprintf(stderr, " hull %u-%u\n", h.first, h.second);
-    for (size_t i = m; i < sites.size(); ++i) fprintf(stderr, "  interior site (%.5f,%.5f) r=%.5f s=%d\n", fr.to3d(sites[i].position).x, fr.to3d(sites[i].position).y, std::sqrt(sites[i].weight), sites[i].sign);
   }
   auto piece_between = [&](int s_ev, int e_ev) {
     CurvePiece p;
@@ -907,14 +1036,26 @@ bool tangent_intersection(Vec2 a, Vec2 na, Vec2 b, Vec2 nb, Vec2& x) {
   return true;
 }
 
-// Places a corner of the curve in face f exactly (Eq. 7): the corner is where
-// the tangents of its two branches meet. Branch points a and b are moved
-// toward the estimate and re-projected until the estimate stops moving.
-bool place_corner(Extraction& ex, uint32_t f, double c, Vec3 a3, Vec3 b3, Vec3& corner) {
+// The result of placing one corner.
+struct CornerPlacement {
+  bool found = false;      // a point on f = c between the two branches
+  bool singular = false;   // the branches keep their angle up to the point
+  Vec3 corner;
+  std::vector<Vec3> branch_a, branch_b;  // points approaching it, outermost first
+};
+
+// Places a corner of the curve in face f exactly (Eq. 7): the corner lies
+// on the tangents of both its branches. Branch points a and b are moved
+// toward the tangent intersection and projected back onto f = c until the
+// intersection stops moving. On a smooth curve the same iteration converges
+// to an ordinary curve point, which is kept but not counted as singular.
+CornerPlacement place_corner(Extraction& ex, uint32_t f, double c, Vec3 a3, Vec3 b3,
+                             double cos_limit) {
+  CornerPlacement out;
   const FaceFrame fr = face_frame(ex.mesh, f);
   const Vec2 t0 = fr.to2d(fr.corners[0]), t1 = fr.to2d(fr.corners[1]), t2 = fr.to2d(fr.corners[2]);
-  const double scale = norm(fr.corners[1] - fr.corners[0]);
-  auto grad2 = [&](Vec3 p, double& s) {
+  const double scale = std::max({norm(t1 - t0), norm(t2 - t1), norm(t0 - t2)});
+  auto normal2 = [&](Vec3 p, double& s) {
     double v;
     Vec3 g;
     ex.field.evaluate(std::span<const Vec3>(&p, 1), std::span<const uint32_t>(&f, 1),
@@ -926,61 +1067,133 @@ bool place_corner(Extraction& ex, uint32_t f, double c, Vec3 a3, Vec3 b3, Vec3& 
   };
   double sa, sb;
   Vec2 a = fr.to2d(a3), b = fr.to2d(b3);
-  Vec2 na = grad2(a3, sa), nb = grad2(b3, sb);
+  Vec2 na = normal2(a3, sa), nb = normal2(b3, sb);
+  const Vec2 na0 = na, nb0 = nb;
   Vec2 x;
-  if (!tangent_intersection(a, na, b, nb, x)) return false;
-  if (!inside_triangle_2d(x, t0, t1, t2, -1e-12)) return false;
+  if (!tangent_intersection(a, na, b, nb, x) || !inside_triangle_2d(x, t0, t1, t2, -1e-12))
+    return out;
   const double lambda = 0.3;
+  const double tol = ex.opts.refine_tolerance;
+  bool converged = false;
+  // Normals of the last branch points still clearly apart from the corner:
+  // at the corner itself both branches may round onto one side.
+  Vec2 na_far = na, nb_far = nb;
   for (int it = 0; it < 60; ++it) {
-    // New branch points closer to the corner, projected back onto f = c.
     std::vector<RefinePoint> pts = {{fr.to3d(x + lambda * (a - x)), f},
                                     {fr.to3d(x + lambda * (b - x)), f}};
     refine_points(ex, pts, c);
-    a = fr.to2d(pts[0].p);
-    b = fr.to2d(pts[1].p);
-    na = grad2(pts[0].p, sa);
-    nb = grad2(pts[1].p, sb);
-    if (std::abs(sa) > 10 * ex.opts.refine_tolerance || std::abs(sb) > 10 * ex.opts.refine_tolerance)
-      break;
+    Vec2 a_new = fr.to2d(pts[0].p), b_new = fr.to2d(pts[1].p);
+    Vec2 na_new = normal2(pts[0].p, sa), nb_new = normal2(pts[1].p, sb);
+    if (!(std::abs(sa) <= tol && std::abs(sb) <= tol)) break;
     Vec2 xn;
-    if (!tangent_intersection(a, na, b, nb, xn)) break;
-    if (!inside_triangle_2d(xn, t0, t1, t2, -1e-12)) break;
+    if (!tangent_intersection(a_new, na_new, b_new, nb_new, xn) ||
+        !inside_triangle_2d(xn, t0, t1, t2, -1e-12))
+      break;
+    a = a_new, b = b_new, na = na_new, nb = nb_new;
+    if (out.branch_a.size() < 12) {
+      out.branch_a.push_back(pts[0].p);
+      out.branch_b.push_back(pts[1].p);
+    }
     double moved = norm(xn - x);
     x = xn;
-    if (moved <= 1e-14 * scale || norm(a - x) <= 1e-12 * scale) break;
+    if (norm(a - x) >= 1e-6 * scale && norm(b - x) >= 1e-6 * scale) na_far = na, nb_far = nb;
+    if (moved <= 1e-14 * scale || norm(a - x) <= 1e-11 * scale) {
+      converged = true;
+      break;
+    }
   }
+  // Where the gradient vanishes at the corner (a singular point of f, as
+  // at the heart's tips) the tangents converge slowly; the corner is then the
+  // critical point of f near the estimate, found by Newton's method on the
+  // tangential gradient with a Hessian from differences of exact gradients.
+  const double g_branch = std::min(norm(na0), norm(nb0));
+  double s_dummy;
+  Vec2 gx = normal2(fr.to3d(x), s_dummy);
+  if (norm(gx) < 0.05 * g_branch) {
+    Vec2 y = x;
+    const double hstep = 1e-6 * scale;
+    bool ok = false;
+    for (int it = 0; it < 30; ++it) {
+      double s0;
+      Vec2 g0 = normal2(fr.to3d(y), s0);
+      Vec2 gxp = normal2(fr.to3d(y + Vec2{hstep, 0}), s0), gxm = normal2(fr.to3d(y - Vec2{hstep, 0}), s0);
+      Vec2 gyp = normal2(fr.to3d(y + Vec2{0, hstep}), s0), gym = normal2(fr.to3d(y - Vec2{0, hstep}), s0);
+      double hxx = (gxp.x - gxm.x) / (2 * hstep), hxy = (gyp.x - gym.x) / (2 * hstep);
+      double hyx = (gxp.y - gxm.y) / (2 * hstep), hyy = (gyp.y - gym.y) / (2 * hstep);
+      double det = hxx * hyy - hxy * hyx;
+      if (!(std::abs(det) > 0) || !std::isfinite(det)) break;
+      Vec2 d{-(hyy * g0.x - hxy * g0.y) / det, -(-hyx * g0.x + hxx * g0.y) / det};
+      y = y + d;
+      if (!inside_triangle_2d(y, t0, t1, t2, -1e-12) || norm(y - x) > 0.5 * scale) break;
+      if (norm(d) <= 1e-13 * scale) {
+        ok = true;
+        break;
+      }
+    }
+    double sy;
+    normal2(fr.to3d(y), sy);
+    if (ok && std::abs(sy) <= 100 * tol) {
+      x = y;
+      converged = true;
+    }
+  }
+  // An estimate whose branch points did not close in is not trusted: near a
+  // vanishing gradient |f - c| is small far from the curve.
+  converged = converged || std::max(norm(a - x), norm(b - x)) <= 1e-7 * scale;
+  if (!converged) return out;
   double sx;
-  grad2(fr.to3d(x), sx);
-  if (!(std::abs(sx) <= 100 * ex.opts.refine_tolerance)) return false;
-  corner = fr.to3d(x);
-  return true;
+  normal2(fr.to3d(x), sx);
+  if (!(std::abs(sx) <= 100 * tol)) return out;
+  out.found = true;
+  out.corner = fr.to3d(x);
+  // Still a sharp angle between the branch tangents this close: a corner.
+  // Tangents are the normals rotated by the same quarter turn, so the angle
+  // between normals is the angle between tangents.
+  double dn = dot(na_far, nb_far) / (norm(na_far) * norm(nb_far));
+  out.singular = dn < cos_limit;
+  return out;
 }
 
-// Finds interior vertices where the curve turns sharply and places them on
-// the corner. Returns the number placed.
+// Finds segments across which the curve's tangent turns sharply (a corner,
+// a cusp, or a bend the vertices do not resolve) and inserts the point where
+// the branch tangents meet, with the branch points that led there. Returns
+// the number of true corners placed.
 size_t place_singular_points(Extraction& ex, std::vector<CurvePiece>& pieces,
                              const std::vector<Crossing>& crossings, double c) {
   const double cos_limit = std::cos(ex.opts.corner_angle_degrees * M_PI / 180.0);
+  // Gradients at every point of every face piece, in one batch.
+  std::vector<Vec3> pts;
+  std::vector<uint32_t> faces;
+  std::vector<size_t> first(pieces.size() + 1, 0);
+  for (size_t pi = 0; pi < pieces.size(); ++pi) {
+    const CurvePiece& p = pieces[pi];
+    if (p.face != kNone && p.begin != kNone) {
+      for (Vec3 q : piece_points(p, crossings)) {
+        pts.push_back(q);
+        faces.push_back(p.face);
+      }
+    }
+    first[pi + 1] = pts.size();
+  }
+  std::vector<double> vals(pts.size());
+  std::vector<Vec3> grads(pts.size());
+  ex.evaluate(pts, faces, vals, grads);
+
   struct Candidate {
-    uint32_t piece, index;  // index into interior
+    uint32_t piece, segment;
   };
   std::vector<Candidate> cands;
   for (uint32_t pi = 0; pi < pieces.size(); ++pi) {
-    const CurvePiece& p = pieces[pi];
-    if (p.face == kNone || p.begin == kNone) continue;
-    std::vector<Vec3> pts = piece_points(p, crossings);
-    for (size_t i = 1; i + 1 < pts.size(); ++i) {
-      Vec3 u = pts[i] - pts[i - 1], v = pts[i + 1] - pts[i];
-      double nu = norm(u), nv = norm(v);
-      if (!(nu > 0 && nv > 0)) continue;
-      if (dot(u, v) < cos_limit * nu * nv) {
-        cands.push_back({pi, static_cast<uint32_t>(i - 1)});
-        ++i;  // its neighbour belongs to the same corner
-      }
+    if (first[pi + 1] == first[pi]) continue;
+    const FaceFrame fr = face_frame(ex.mesh, pieces[pi].face);
+    for (size_t j = first[pi]; j + 1 < first[pi + 1]; ++j) {
+      Vec3 ga = fr.tangential(grads[j]), gb = fr.tangential(grads[j + 1]);
+      double d = dot(ga, gb), n2 = norm(ga) * norm(gb);
+      bool sharp = std::isfinite(d) && n2 > 0 && std::isfinite(n2) && d < cos_limit * n2;
+      if (sharp) cands.push_back({pi, static_cast<uint32_t>(j - first[pi])});
     }
   }
-  std::vector<uint8_t> placed(cands.size(), 0);
-  std::vector<Vec3> where(cands.size());
+  std::vector<CornerPlacement> placed(cands.size());
   ParallelOptions p = ex.par;
   p.grain = 1;
   parallel_for(
@@ -988,19 +1201,27 @@ size_t place_singular_points(Extraction& ex, std::vector<CurvePiece>& pieces,
       [&](size_t b, size_t e) {
         for (size_t k = b; k < e; ++k) {
           const CurvePiece& pc = pieces[cands[k].piece];
-          std::vector<Vec3> pts = piece_points(pc, crossings);
-          size_t i = cands[k].index + 1;
-          placed[k] = place_corner(ex, pc.face, c, pts[i - 1], pts[i + 1], where[k]);
+          size_t j = first[cands[k].piece] + cands[k].segment;
+          placed[k] = place_corner(ex, pc.face, c, pts[j], pts[j + 1], cos_limit);
         }
       },
       p);
-  size_t n = 0;
-  for (size_t k = 0; k < cands.size(); ++k) {
-    if (!placed[k]) continue;
-    pieces[cands[k].piece].interior[cands[k].index] = where[k];
-    ++n;
+  // Insert back to front so segment indices stay valid. Segment j runs from
+  // piece point j to j+1, i.e. the insertion goes before interior index j.
+  size_t singular = 0;
+  for (size_t k = cands.size(); k-- > 0;) {
+    const CornerPlacement& cp = placed[k];
+    if (!cp.found) continue;
+    CurvePiece& pc = pieces[cands[k].piece];
+    std::vector<Vec3> ins(cp.branch_a.begin(), cp.branch_a.end());
+    ins.push_back(cp.corner);
+    ins.insert(ins.end(), cp.branch_b.rbegin(), cp.branch_b.rend());
+    pc.interior.insert(pc.interior.begin() + cands[k].segment, ins.begin(), ins.end());
+    singular += cp.singular;
   }
-  return n;
+  for (CurvePiece& pc : pieces)
+    if (pc.face != kNone) clean_piece(ex.mesh, crossings, pc);
+  return singular;
 }
 
 // Segment sample points used for error statistics and the tolerance mode.
@@ -1087,7 +1308,7 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
     if (edge_nan[e] || cr.vertex_crossing[ed.v0] == kNone || cr.vertex_crossing[ed.v1] == kNone)
       continue;
     bool all_zero = true;
-    for (int j = 0; j < ex.per_edge && all_zero; ++j)
+    for (int j = 0; j < ex.edge_sample_count(e) && all_zero; ++j)
       all_zero = sign_of(ex.value[ex.edge_sample(e, j)] - c, ztol) == 0;
     if (!all_zero) continue;
     int seen_pos = 0, seen_neg = 0;
@@ -1103,7 +1324,7 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
       int side = sign_of(ex.value[opp] - c, ztol);
       for (int kk = 1; kk <= 2 && side == 0; ++kk) {
         uint32_t e2 = ex.et.face_edges[3 * f + (k + kk) % 3];
-        for (int j = 0; j < ex.per_edge && side == 0; ++j)
+        for (int j = 0; j < ex.edge_sample_count(e2) && side == 0; ++j)
           side = sign_of(ex.value[ex.edge_sample(e2, j)] - c, ztol);
       }
       if (side > 0) ++seen_pos;
@@ -1294,11 +1515,13 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   ex.par.max_threads = opts.threads;
   ex.par.cancel = opts.cancel;
   ThreadPool& pool = opts.pool ? *opts.pool : default_thread_pool();
-  st.threads = opts.threads == 0 ? pool.size() + 1 : opts.threads;
-  // The calling thread works too, but a pool of n saturates n cores.
-  st.threads = std::min<unsigned>(st.threads, pool.size() + 1);
+  st.threads = opts.threads == 0 ? pool.size() : std::min<unsigned>(opts.threads, pool.size() + 1);
 
   ex.nv = mesh.num_vertices();
+  {
+    Box3 box = bounding_box(mesh);
+    ex.distance_target = 1e-12 * std::max(norm(box.hi - box.lo), 1e-300);
+  }
   ex.per_edge = opts.method == IsolineMethod::plm ? opts.plm_subdivisions - 1 : opts.samples;
 
   auto t0 = Clock::now();
@@ -1309,6 +1532,8 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   st.degenerate_faces = ex.et.num_degenerate;
   ex.report(IsolinePhase::sampling, 0, 1);
   sample_field(ex);
+  if (opts.method == IsolineMethod::power && opts.find_hidden_components)
+    st.hidden_components += add_hidden_crossing_samples(ex, isovalues);
 
   // NaN samples disable their edges and faces.
   const size_t ne = ex.et.edges.size();
@@ -1319,7 +1544,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     for (size_t e = 0; e < ne; ++e) {
       const Edge& ed = ex.et.edges[e];
       bool bad = !std::isfinite(ex.value[ed.v0]) || !std::isfinite(ex.value[ed.v1]);
-      for (int j = 0; j < ex.per_edge && !bad; ++j)
+      for (int j = 0; j < ex.edge_sample_count(static_cast<uint32_t>(e)) && !bad; ++j)
         bad = !std::isfinite(ex.value[ex.edge_sample(static_cast<uint32_t>(e), j)]);
       edge_nan[e] = bad;
     }
@@ -1378,10 +1603,15 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
               int sg = sign_of(ex.value[mesh.corner(f, k)] - c, ztol);
               pos |= sg > 0, neg |= sg < 0;
               uint32_t ed = ex.et.face_edges[3 * f + k];
-              for (int j = 0; j < ex.per_edge; ++j) {
+              for (int j = 0; j < ex.edge_sample_count(ed); ++j) {
                 sg = sign_of(ex.value[ex.edge_sample(ed, j)] - c, ztol);
                 pos |= sg > 0, neg |= sg < 0;
               }
+            }
+            // PLM sees the interior grid nodes too, so loops inside a face count.
+            for (size_t q = 0; q < plm_per_face; ++q) {
+              int sg = sign_of(plm_interior[f * plm_per_face + q] - c, ztol);
+              pos |= sg > 0, neg |= sg < 0;
             }
             kind[f] = pos && neg ? 1 : (!pos && !neg ? 2 : 0);
           }

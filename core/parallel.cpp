@@ -103,7 +103,9 @@ void parallel_for(size_t n, const std::function<void(size_t, size_t)>& body,
   size_t grain = std::max<size_t>(1, opts.grain);
   ThreadPool& pool = opts.pool ? *opts.pool : default_thread_pool();
   size_t chunks = (n + grain - 1) / grain;
-  unsigned threads = opts.max_threads == 0 ? pool.size() + 1 : opts.max_threads;
+  // The caller works too, so a pool of n workers is used by n - 1 of them
+  // plus the caller: n threads on n cores.
+  unsigned threads = opts.max_threads == 0 ? pool.size() : opts.max_threads;
   size_t helpers = std::min<size_t>(threads > 0 ? threads - 1 : 0, chunks - 1);
   helpers = std::min<size_t>(helpers, pool.size());
 

@@ -4,10 +4,6 @@ find_package(GTest REQUIRED)
 # registered with ctest test by test.
 include(GoogleTest)
 function(isoslice_test name)
-  if(NOT EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
-    message(WARNING "tests/${name}.cpp is missing")
-    return()
-  endif()
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main isoslice_warnings)
   target_compile_definitions(${name} PRIVATE
