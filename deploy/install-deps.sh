@@ -8,21 +8,11 @@ PACKAGES="
   ca-certificates git build-essential cmake ninja-build pkg-config
   clang libclang-rt-dev
   libcgal-dev libgmp-dev libmpfr-dev libboost-dev libeigen3-dev
-  libopenmesh-dev
   libspdlog-dev libfmt-dev libabsl-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libcairo2-dev
   libcgal-demo
 "
-
-if [ "$(id -u)" -eq 0 ]; then
-  SUDO=""
-elif command -v sudo >/dev/null 2>&1; then
-  SUDO="sudo"
-else
-  echo "install-deps: need root or sudo to install packages" >&2
-  exit 1
-fi
 
 missing=""
 for p in $PACKAGES; do
@@ -30,11 +20,19 @@ for p in $PACKAGES; do
     missing="$missing $p"
   fi
 done
+[ -z "$missing" ] && exit 0
 
-if [ -n "$missing" ]; then
-  echo "install-deps: installing:$missing"
-  export DEBIAN_FRONTEND=noninteractive
-  $SUDO apt-get update -q
-  # shellcheck disable=SC2086
-  $SUDO apt-get install -y -q --no-install-recommends $missing
+if [ "$(id -u)" -eq 0 ]; then
+  SUDO=""
+elif command -v sudo >/dev/null 2>&1; then
+  SUDO="sudo"
+else
+  echo "install-deps: missing packages:$missing; need root or sudo to install them" >&2
+  exit 1
 fi
+
+echo "install-deps: installing:$missing"
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -q
+# shellcheck disable=SC2086
+$SUDO apt-get install -y -q --no-install-recommends $missing
