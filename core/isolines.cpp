@@ -283,36 +283,49 @@ void sample_field(Extraction& ex) {
     for (int j = 0; j < ex.per_edge; ++j)
       ex.sample_param[e * ex.per_edge + j] = double(j + 1) / double(ex.per_edge + 1);
   const size_t total = ex.nv + ex.sample_param.size();
-  std::vector<Vec3> pts(total);
-  std::vector<uint32_t> faces(total);
+  ex.value.resize(total);
+  ex.grad.resize(total);
+  // Points are generated chunk by chunk into small per-thread buffers and
+  // evaluated straight into the sample arrays: materializing every point
+  // first would double the memory traffic of this, the dominant phase.
   ParallelOptions p = ex.par;
-  p.grain = 4096;
+  p.grain = kEvalBatch;
   parallel_for(
       ex.nv,
       [&](size_t b, size_t e) {
+        std::vector<Vec3> pts(e - b);
+        std::vector<uint32_t> faces(e - b);
         for (size_t v = b; v < e; ++v) {
-          pts[v] = ex.mesh.vertex(v);
-          faces[v] = ex.et.vertex_face[v];
+          pts[v - b] = ex.mesh.vertex(v);
+          faces[v - b] = ex.et.vertex_face[v];
         }
+        ex.field.evaluate(pts, faces, std::span<double>(ex.value).subspan(b, e - b),
+                          std::span<Vec3>(ex.grad).subspan(b, e - b));
       },
       p);
+  const size_t edges_per_chunk = std::max<size_t>(1, kEvalBatch / std::max(1, ex.per_edge));
+  p.grain = edges_per_chunk;
   parallel_for(
       ne,
       [&](size_t b, size_t e) {
+        const size_t first = ex.nv + ex.sample_offset[b], last = ex.nv + ex.sample_offset[e];
+        if (first == last) return;
+        std::vector<Vec3> pts(last - first);
+        std::vector<uint32_t> faces(last - first);
         for (size_t ed = b; ed < e; ++ed) {
           const uint32_t edge = static_cast<uint32_t>(ed);
           uint32_t face = ex.et.edge_faces[ex.et.edge_face_offsets[ed]];
           for (int j = 0; j < ex.edge_sample_count(edge); ++j) {
-            uint32_t id = ex.edge_sample(edge, j);
+            size_t id = ex.edge_sample(edge, j) - first;
             pts[id] = ex.edge_point(edge, ex.sample_t(edge, j));
             faces[id] = face;
           }
         }
+        ex.field.evaluate(pts, faces, std::span<double>(ex.value).subspan(first, last - first),
+                          std::span<Vec3>(ex.grad).subspan(first, last - first));
       },
       p);
-  ex.value.resize(total);
-  ex.grad.resize(total);
-  ex.evaluate(pts, faces, ex.value, ex.grad);
+  ex.evaluations += total;
 }
 
 // Finds isoline crossings that the uniform samples step over: where f along
