@@ -32,7 +32,9 @@ fi
 
 if [ -f tests/fuzz/run-fuzz.sh ]; then
   echo "== run-tests: fuzz smoke run (30 s per target)"
-  bash tests/fuzz/run-fuzz.sh 30
+  # A fixed seed and input count keep this step reproducible; longer,
+  # randomly seeded runs are `bash tests/fuzz/run-fuzz.sh SECONDS`.
+  FUZZ_SEED=1 FUZZ_RUNS=300000 bash tests/fuzz/run-fuzz.sh 120
 fi
 
 echo "== run-tests: all $total tests passed"

@@ -648,6 +648,9 @@ Range range_pow_rational(Range a, int32_t p, double e) {
 
 Range range_pow_real(Range a, double e) {
   if (a.empty) return a;
+  // An infinite exponent (folded from an overflowing constant) makes
+  // std::pow jump between 0, 1, inf and NaN: no useful bound.
+  if (!std::isfinite(e)) return entire();
   // Integral exponents too large for kPowI (|e| > 1e9): std::pow gives them
   // integer semantics for negative bases, with the parity of e.
   if (std::floor(e) == e) {

@@ -20,7 +20,13 @@ trap 'rm -rf "$work"' EXIT
 cp -r "$here/corpus" "$work/corpus"
 mkdir -p "$build/fuzz-artifacts"
 
-"$build/bin/expression_fuzz" \
+# FUZZ_SEED and FUZZ_RUNS make a run reproducible (CI uses them): the same
+# seed and number of inputs explore the same inputs on every machine.
+extra=""
+[ -n "${FUZZ_SEED:-}" ] && extra="$extra -seed=$FUZZ_SEED"
+[ -n "${FUZZ_RUNS:-}" ] && extra="$extra -runs=$FUZZ_RUNS"
+# shellcheck disable=SC2086
+"$build/bin/expression_fuzz" $extra \
   -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=4096 \
   -artifact_prefix="$build/fuzz-artifacts/" -print_final_stats=1 \
   "$work/corpus"
