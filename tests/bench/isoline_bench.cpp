@@ -1,0 +1,900 @@
+// isoslice-bench: accuracy and per-phase timing of extract_isolines on the
+// paper's Table 2 / Table 3 style cases, printed as Markdown tables.
+//
+// Every timing is a median over --repeat runs made in this process, with the
+// configurations of one case run round-robin so that drift (frequency
+// scaling, other load) hits all of them alike. E_avg / E_max come from the
+// core's own statistics (|f - c| along the output segments, paper 4.1).
+//
+// Usage: isoslice-bench [--data DIR] [--threads T] [--repeat N] [--quick]
+//                       [--cases all|table2|table3|speed] [--json FILE]
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <fstream>
+#include <functional>
+#include <limits>
+#include <map>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include "core/fields/builtins.h"
+#include "core/isolines.h"
+#include "core/mesh.h"
+#include "core/mesh_io.h"
+#include "core/parallel.h"
+
+namespace {
+
+using namespace isoslice;
+using Clock = std::chrono::steady_clock;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// ---------------------------------------------------------------------------
+// Command line.
+
+struct Args {
+  std::string data = "data/meshes";
+  unsigned threads = 0;
+  int repeat = 5;
+  bool repeat_given = false;
+  bool quick = false;
+  std::string cases = "all";
+  std::string json;
+};
+
+[[noreturn]] void usage(const char* msg) {
+  if (msg) std::fprintf(stderr, "isoslice-bench: %s\n", msg);
+  std::fprintf(stderr,
+               "usage: isoslice-bench [--data DIR] [--threads T] [--repeat N] [--quick]\n"
+               "                      [--cases all|table2|table3|speed] [--json FILE]\n");
+  std::exit(msg ? 2 : 0);
+}
+
+Args parse_args(int argc, char** argv) {
+  Args a;
+  for (int i = 1; i < argc; ++i) {
+    std::string s = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) usage(("missing value after " + s).c_str());
+      return argv[++i];
+    };
+    auto number = [&](long lo, long hi) -> long {
+      std::string v = value();
+      char* end = nullptr;
+      long n = std::strtol(v.c_str(), &end, 10);
+      if (v.empty() || *end != '\0' || n < lo || n > hi)
+        usage((s + ": expected an integer in [" + std::to_string(lo) + ", " +
+               std::to_string(hi) + "], got '" + v + "'")
+                  .c_str());
+      return n;
+    };
+    if (s == "--data") {
+      a.data = value();
+    } else if (s == "--threads") {
+      a.threads = static_cast<unsigned>(number(0, 1024));
+    } else if (s == "--repeat") {
+      a.repeat = static_cast<int>(number(1, 1000));
+      a.repeat_given = true;
+    } else if (s == "--quick") {
+      a.quick = true;
+    } else if (s == "--cases") {
+      a.cases = value();
+      if (a.cases != "all" && a.cases != "table2" && a.cases != "table3" && a.cases != "speed")
+        usage(("--cases: unknown group '" + a.cases + "'").c_str());
+    } else if (s == "--json") {
+      a.json = value();
+    } else if (s == "-h" || s == "--help") {
+      usage(nullptr);
+    } else {
+      usage(("unknown argument '" + s + "'").c_str());
+    }
+  }
+  // Quick mode is for CI smoke runs: one repeat unless asked otherwise.
+  if (a.quick && !a.repeat_given) a.repeat = 1;
+  return a;
+}
+
+// ---------------------------------------------------------------------------
+// Cases.
+
+struct Case {
+  std::string mesh;   // file name under --data
+  std::string func;   // built-in name
+  double c = 0;
+  double paper_emax = kNaN;  // paper's Table 2 "Ours" E_max x1e3 (N = 10), if any
+  std::string paper_model;   // e.g. "Bunny 7K"
+};
+
+// Paper Table 2, E_max x1e3 of "Ours" at N = 10, in the order
+// ellipsoid 0.01 0.02 0.03, torus 2 3 4, bean -0.5 0.5 1.5.
+struct PaperRow {
+  const char* mesh;
+  const char* model;
+  double emax[9];
+};
+constexpr PaperRow kPaperTable2[] = {
+    {"bear.off", "Bear 20K",
+     {0.316, 0.501, 0.761, 40.500, 27.440, 34.651, 67.876, 122.883, 125.117}},
+    {"bunny00.off", "Bunny 7K",
+     {0.610, 0.758, 1.250, 65.239, 79.194, 77.771, 170.530, 200.465, 225.476}},
+};
+struct FuncValues {
+  const char* func;
+  double c[3];
+};
+constexpr FuncValues kTable2Funcs[] = {
+    {"ellipsoid", {0.01, 0.02, 0.03}},
+    {"torus", {2, 3, 4}},
+    {"bean", {-0.5, 0.5, 1.5}},
+};
+
+std::vector<Case> table2_cases(bool quick) {
+  std::vector<Case> out;
+  for (const PaperRow& pr : kPaperTable2) {
+    if (quick && std::string(pr.mesh) != "bear.off") continue;
+    for (int fi = 0; fi < 3; ++fi)
+      for (int ci = 0; ci < 3; ++ci) {
+        if (quick && ci != 1) continue;  // middle isovalue only
+        out.push_back({pr.mesh, kTable2Funcs[fi].func, kTable2Funcs[fi].c[ci], pr.emax[3 * fi + ci],
+                       pr.model});
+      }
+  }
+  return out;
+}
+
+// Paper Table 3 style: non-closed meshes, the non-smooth / singular
+// functions, all at c = 0.
+std::vector<Case> table3_cases(bool quick) {
+  std::vector<Case> out;
+  const char* meshes[] = {"holes.off", "elephant-with-holes.off"};
+  const char* funcs[] = {"klein", "conic", "quatrefoil", "mobius"};
+  for (const char* m : meshes) {
+    if (quick && std::string(m) != "holes.off") continue;
+    for (const char* f : funcs) out.push_back({m, f, 0.0, kNaN, ""});
+  }
+  return out;
+}
+
+// Speed target: 25-40K face meshes, N = 10.
+std::vector<Case> speed_cases(bool quick) {
+  std::vector<Case> out;
+  const char* meshes[] = {"bear.off", "fandisk_large.off", "man.off"};
+  const std::pair<const char*, double> funcs[] = {{"ellipsoid", 0.02}, {"torus", 3}, {"bean", 0.5}};
+  for (const char* m : meshes) {
+    if (quick && std::string(m) != "bear.off") continue;
+    for (const auto& [f, c] : funcs) out.push_back({m, f, c, kNaN, ""});
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------------------
+// Resources loaded once.
+
+struct Resources {
+  std::string dir;
+  std::map<std::string, TriangleMesh> meshes;
+  std::map<std::string, std::unique_ptr<ExpressionField>> fields;
+
+  const TriangleMesh& mesh(const std::string& name) {
+    auto it = meshes.find(name);
+    if (it != meshes.end()) return it->second;
+    TriangleMesh m = read_mesh(dir + "/" + name);
+    normalize_to_unit_cube(m);  // the paper's [-1, 1]^3
+    return meshes.emplace(name, std::move(m)).first->second;
+  }
+  const Field& field(const std::string& name) {
+    auto it = fields.find(name);
+    if (it != fields.end()) return *it->second;
+    return *fields.emplace(name, make_expression_field(name)).first->second;
+  }
+};
+
+// ---------------------------------------------------------------------------
+// Measurement.
+
+double median(std::vector<double> v) {
+  if (v.empty()) return kNaN;
+  std::sort(v.begin(), v.end());
+  size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// One configuration of one case, accumulating its repeated runs.
+struct Run {
+  std::string label;  // "power", "power tol=1e-4", "plm", "plm matched"
+  IsolineOptions opts;
+  IsolineStats last;  // stats of the last run (counts, errors: deterministic)
+  std::vector<double> sampling, crossings, power_diagram, refinement, chaining, total;
+  std::string error;  // non-empty if extraction threw
+
+  bool ok() const { return error.empty() && !total.empty(); }
+  void add(const IsolineStats& s) {
+    last = s;
+    sampling.push_back(s.seconds.sampling);
+    crossings.push_back(s.seconds.crossings);
+    power_diagram.push_back(s.seconds.power_diagram);
+    refinement.push_back(s.seconds.refinement);
+    chaining.push_back(s.seconds.chaining);
+    total.push_back(s.seconds.total);
+  }
+};
+
+// Runs one extraction and records it; exceptions become the run's error so
+// one broken case does not stop the benchmark.
+void run_once(Run& r, const TriangleMesh& mesh, const Field& field, double c) {
+  if (!r.error.empty()) return;
+  try {
+    const double iso[] = {c};
+    IsolineResult res = extract_isolines(mesh, field, iso, r.opts);
+    r.add(res.stats);
+  } catch (const std::exception& e) {
+    r.error = e.what();
+  }
+}
+
+Run make_run(std::string label, IsolineOptions opts) {
+  Run r;
+  r.label = std::move(label);
+  r.opts = std::move(opts);
+  return r;
+}
+
+IsolineOptions power_opts(int n, unsigned threads, double tolerance = 0) {
+  IsolineOptions o;
+  o.method = IsolineMethod::power;
+  o.samples = n;
+  o.tolerance = tolerance;
+  o.threads = threads;
+  return o;
+}
+
+IsolineOptions plm_opts(int k, unsigned threads) {
+  IsolineOptions o;
+  o.method = IsolineMethod::plm;
+  o.plm_subdivisions = k;
+  o.threads = threads;
+  return o;
+}
+
+// The Steiner points of the sampling phase: V vertices, then N points per
+// unique edge at t = (j + 1) / (N + 1), each with a face it lies on.
+struct SteinerPoints {
+  std::vector<Vec3> points;
+  std::vector<uint32_t> faces;
+  size_t vertices = 0, edges = 0;
+};
+
+SteinerPoints steiner_points(const TriangleMesh& mesh, int n) {
+  SteinerPoints sp;
+  const size_t nv = mesh.num_vertices(), nf = mesh.num_faces();
+  // (v0 << 32 | v1, face) for every face side; sorting groups shared edges.
+  std::vector<std::pair<uint64_t, uint32_t>> sides;
+  sides.reserve(3 * nf);
+  std::vector<uint32_t> vertex_face(nv, kNoFace);
+  for (size_t f = 0; f < nf; ++f) {
+    for (int k = 0; k < 3; ++k) {
+      uint32_t a = mesh.corner(f, k), b = mesh.corner(f, (k + 1) % 3);
+      if (vertex_face[a] == kNoFace) vertex_face[a] = static_cast<uint32_t>(f);
+      if (a == b) continue;  // repeated corner: no edge
+      if (a > b) std::swap(a, b);
+      sides.emplace_back((uint64_t(a) << 32) | b, static_cast<uint32_t>(f));
+    }
+  }
+  std::sort(sides.begin(), sides.end());
+  std::vector<std::pair<uint64_t, uint32_t>> edges;
+  for (const auto& s : sides)
+    if (edges.empty() || edges.back().first != s.first) edges.push_back(s);
+
+  sp.vertices = nv;
+  sp.edges = edges.size();
+  sp.points.reserve(nv + edges.size() * n);
+  sp.faces.reserve(sp.points.capacity());
+  for (size_t v = 0; v < nv; ++v) {
+    sp.points.push_back(mesh.vertex(v));
+    sp.faces.push_back(vertex_face[v]);
+  }
+  for (const auto& [key, face] : edges) {
+    Vec3 p0 = mesh.vertex(key >> 32), p1 = mesh.vertex(key & 0xffffffffu);
+    for (int j = 0; j < n; ++j) {
+      sp.points.push_back(lerp(p0, p1, double(j + 1) / double(n + 1)));
+      sp.faces.push_back(face);
+    }
+  }
+  return sp;
+}
+
+// Seconds to evaluate value + gradient at every point, in batches of 1024
+// on the default pool, as the core's sampling phase does.
+double time_sampling(const Field& field, const SteinerPoints& sp, std::vector<double>& values,
+                     std::vector<Vec3>& grads, unsigned threads) {
+  values.resize(sp.points.size());
+  grads.resize(sp.points.size());
+  std::span<const Vec3> pts(sp.points);
+  std::span<const uint32_t> faces(sp.faces);
+  std::span<double> vals(values);
+  std::span<Vec3> grs(grads);
+  ParallelOptions p;
+  p.max_threads = threads;
+  p.grain = 1024;
+  auto t0 = Clock::now();
+  parallel_for(
+      pts.size(),
+      [&](size_t b, size_t e) {
+        field.evaluate(pts.subspan(b, e - b), faces.subspan(b, e - b), vals.subspan(b, e - b),
+                       grs.subspan(b, e - b));
+      },
+      p);
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// ---------------------------------------------------------------------------
+// Tables: kept as cells so the same data prints as Markdown and JSON.
+
+struct Cell {
+  std::string text;
+  std::optional<double> number;  // set for numeric cells (JSON keeps full precision)
+};
+
+struct Table {
+  std::string title;
+  std::vector<std::string> headers;
+  std::vector<std::vector<Cell>> rows;
+  std::vector<std::string> notes;
+};
+
+std::string fmt(const char* f, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, v);
+  return buf;
+}
+
+Cell text(std::string s) { return {std::move(s), std::nullopt}; }
+Cell count(size_t n) { return {std::to_string(n), double(n)}; }
+Cell integer(long n) { return {std::to_string(n), double(n)}; }
+Cell ms(double seconds) {
+  if (!std::isfinite(seconds)) return text("-");
+  return {fmt("%.2f", seconds * 1e3), seconds * 1e3};
+}
+// An error already scaled by 1e3: 3 decimals like the paper, but small
+// values keep 3 significant digits instead of printing 0.000.
+Cell scaled(double v) {
+  if (!std::isfinite(v)) return text("-");
+  if (v == 0) return {"0", 0.0};
+  if (std::abs(v) >= 0.01) return {fmt("%.3f", v), v};
+  return {fmt("%.3g", v), v};
+}
+Cell sci(double v) {
+  if (!std::isfinite(v)) return text("-");
+  return {fmt("%.2e", v), v};
+}
+Cell ratio(double v) {
+  if (std::isnan(v)) return text("-");
+  if (std::isinf(v)) return text("inf");
+  return {fmt(v >= 100 ? "%.0f" : (v >= 10 ? "%.1f" : "%.2f"), v), v};
+}
+
+void print_table(FILE* out, const Table& t) {
+  std::vector<size_t> width(t.headers.size());
+  for (size_t i = 0; i < t.headers.size(); ++i) width[i] = t.headers[i].size();
+  for (const auto& r : t.rows)
+    for (size_t i = 0; i < r.size() && i < width.size(); ++i)
+      width[i] = std::max(width[i], r[i].text.size());
+  auto line = [&](const std::vector<std::string>& cells) {
+    std::fprintf(out, "|");
+    for (size_t i = 0; i < width.size(); ++i) {
+      const std::string s = i < cells.size() ? cells[i] : "";
+      std::fprintf(out, " %-*s |", static_cast<int>(width[i]), s.c_str());
+    }
+    std::fprintf(out, "\n");
+  };
+  std::fprintf(out, "## %s\n\n", t.title.c_str());
+  line(t.headers);
+  std::fprintf(out, "|");
+  for (size_t w : width) std::fprintf(out, "%s|", std::string(w + 2, '-').c_str());
+  std::fprintf(out, "\n");
+  for (const auto& r : t.rows) {
+    std::vector<std::string> cells;
+    for (const Cell& c : r) cells.push_back(c.text);
+    line(cells);
+  }
+  if (!t.notes.empty()) std::fprintf(out, "\n");
+  for (const std::string& n : t.notes) std::fprintf(out, "%s\n", n.c_str());
+  std::fprintf(out, "\n");
+  std::fflush(out);
+}
+
+std::string json_string(const std::string& s) {
+  std::string o = "\"";
+  for (char ch : s) {
+    unsigned char u = static_cast<unsigned char>(ch);
+    if (ch == '"' || ch == '\\') {
+      o += '\\';
+      o += ch;
+    } else if (u < 0x20) {
+      o += fmt("\\u%04x", u);
+    } else {
+      o += ch;
+    }
+  }
+  return o + "\"";
+}
+
+std::string json_number(double v) {
+  if (!std::isfinite(v)) return "null";
+  return fmt("%.17g", v);
+}
+
+bool write_json(const std::string& path, const Args& args, const std::vector<Table>& tables) {
+  std::ofstream o(path);
+  if (!o) return false;
+  o << "{\n  \"config\": {\"data\": " << json_string(args.data) << ", \"threads\": " << args.threads
+    << ", \"repeat\": " << args.repeat << ", \"quick\": " << (args.quick ? "true" : "false")
+    << ", \"cases\": " << json_string(args.cases) << "},\n  \"tables\": [";
+  for (size_t ti = 0; ti < tables.size(); ++ti) {
+    const Table& t = tables[ti];
+    o << (ti ? "," : "") << "\n    {\"title\": " << json_string(t.title) << ", \"rows\": [";
+    for (size_t ri = 0; ri < t.rows.size(); ++ri) {
+      o << (ri ? "," : "") << "\n      {";
+      for (size_t i = 0; i < t.rows[ri].size() && i < t.headers.size(); ++i) {
+        const Cell& c = t.rows[ri][i];
+        o << (i ? ", " : "") << json_string(t.headers[i]) << ": "
+          << (c.number ? json_number(*c.number) : json_string(c.text));
+      }
+      o << "}";
+    }
+    o << "\n    ], \"notes\": [";
+    for (size_t ni = 0; ni < t.notes.size(); ++ni)
+      o << (ni ? ", " : "") << json_string(t.notes[ni]);
+    o << "]}";
+  }
+  o << "\n  ]\n}\n";
+  return static_cast<bool>(o);
+}
+
+std::string num_label(double c) {
+  std::string s = fmt("%g", c);
+  return s;
+}
+
+// ---------------------------------------------------------------------------
+// Benchmark driver.
+
+constexpr int kPlmSearch[] = {2, 3, 4, 6, 8, 12, 16, 24, 32};
+
+struct CaseResult {
+  Case cs;
+  size_t faces = 0;
+  std::vector<Run> runs;     // see the order in bench_case
+  int matched_k = 0;         // 0: no K in kPlmSearch reached power N=10's E_max
+  std::string plm_search;    // "K=2: 1.23, K=3: ..." (E_max x1e3)
+  SteinerPoints steiner;     // N = 10
+  std::vector<double> sampling_alone;
+  std::string error;         // mesh or field could not be loaded
+};
+
+// Indices into CaseResult::runs.
+enum RunIndex { kPow5, kPow10, kPow20, kTol4, kTol5, kTol6, kPlm1, kPlmMatched, kRunCount };
+
+class Bench {
+ public:
+  explicit Bench(const Args& a) : args_(a) { res_.dir = a.data; }
+
+  CaseResult bench_case(const Case& cs) {
+    CaseResult cr;
+    cr.cs = cs;
+    const TriangleMesh* mesh = nullptr;
+    const Field* field = nullptr;
+    try {
+      mesh = &res_.mesh(cs.mesh);
+      field = &res_.field(cs.func);
+    } catch (const std::exception& e) {
+      cr.error = e.what();
+      return cr;
+    }
+    cr.faces = mesh->num_faces();
+    const unsigned t = args_.threads;
+    cr.runs.resize(kRunCount);
+    cr.runs[kPow5] = make_run("power", power_opts(5, t));
+    cr.runs[kPow10] = make_run("power", power_opts(10, t));
+    cr.runs[kPow20] = make_run("power", power_opts(20, t));
+    cr.runs[kTol4] = make_run("power tol=1e-4", power_opts(10, t, 1e-4));
+    cr.runs[kTol5] = make_run("power tol=1e-5", power_opts(10, t, 1e-5));
+    cr.runs[kTol6] = make_run("power tol=1e-6", power_opts(10, t, 1e-6));
+    cr.runs[kPlm1] = make_run("plm", plm_opts(1, t));
+    cr.runs[kPlmMatched] = make_run("plm matched", plm_opts(1, t));
+
+    // First pass: one run each; it also gives the deterministic E_max that
+    // the PLM search compares against.
+    for (int i = 0; i < kPlmMatched; ++i) run_once(cr.runs[i], *mesh, *field, cs.c);
+    progress(cs, "first pass done");
+
+    // Smallest K whose E_max reaches power N=10's.
+    Run& matched = cr.runs[kPlmMatched];
+    if (cr.runs[kPow10].ok()) {
+      const double target = cr.runs[kPow10].last.e_max;
+      for (int k : kPlmSearch) {
+        Run probe = make_run("plm", plm_opts(k, t));
+        run_once(probe, *mesh, *field, cs.c);
+        if (!probe.ok()) {
+          cr.plm_search += (cr.plm_search.empty() ? "" : ", ") + std::string("K=") +
+                           std::to_string(k) + ": error";
+          matched = probe;
+          matched.label = "plm matched";
+          break;
+        }
+        cr.plm_search += (cr.plm_search.empty() ? "" : ", ") + std::string("K=") +
+                         std::to_string(k) + ": " + scaled(probe.last.e_max * 1e3).text;
+        matched = probe;
+        matched.label = "plm matched";
+        if (probe.last.e_max <= target) {
+          cr.matched_k = k;
+          break;
+        }
+      }
+    } else {
+      matched.error = "power N=10 failed";
+    }
+    progress(cs, ("PLM search: " + cr.plm_search).c_str());
+
+    // Steiner points for the sampling-alone timing (N = 10, as the power run).
+    cr.steiner = steiner_points(*mesh, 10);
+    std::vector<double> vals;
+    std::vector<Vec3> grads;
+    cr.sampling_alone.push_back(time_sampling(*field, cr.steiner, vals, grads, t));
+
+    // Remaining repeats, round-robin over all configurations.
+    for (int r = 1; r < args_.repeat; ++r) {
+      for (Run& run : cr.runs) run_once(run, *mesh, *field, cs.c);
+      cr.sampling_alone.push_back(time_sampling(*field, cr.steiner, vals, grads, t));
+    }
+    progress(cs, "done");
+    return cr;
+  }
+
+  // Speed target: median of >= 7 runs after one warm-up, 1 and 2 threads.
+  struct SpeedRow {
+    Case cs;
+    size_t faces = 0;
+    unsigned threads = 0;
+    Run run;
+  };
+  std::vector<SpeedRow> bench_speed(const Case& cs) {
+    std::vector<SpeedRow> rows;
+    const TriangleMesh* mesh = nullptr;
+    const Field* field = nullptr;
+    try {
+      mesh = &res_.mesh(cs.mesh);
+      field = &res_.field(cs.func);
+    } catch (const std::exception& e) {
+      SpeedRow r{cs, 0, 0, {}};
+      r.run.error = e.what();
+      rows.push_back(std::move(r));
+      return rows;
+    }
+    const int reps = args_.quick && !args_.repeat_given ? 3 : std::max(7, args_.repeat);
+    for (unsigned t : {1u, 2u}) {
+      SpeedRow r{cs, mesh->num_faces(), t, make_run("power", power_opts(10, t))};
+      run_once(r.run, *mesh, *field, cs.c);  // warm-up
+      r.run.total.clear();
+      r.run.sampling.clear(), r.run.crossings.clear(), r.run.power_diagram.clear();
+      r.run.refinement.clear(), r.run.chaining.clear();
+      rows.push_back(std::move(r));
+    }
+    // Alternate the thread counts run by run.
+    for (int i = 0; i < reps; ++i)
+      for (SpeedRow& r : rows) run_once(r.run, *mesh, *field, cs.c);
+    progress(cs, "speed done");
+    return rows;
+  }
+
+ private:
+  void progress(const Case& cs, const char* what) {
+    std::fprintf(stderr, "[bench] %s %s c=%g: %s\n", cs.mesh.c_str(), cs.func.c_str(), cs.c, what);
+  }
+  Args args_;
+  Resources res_;
+};
+
+std::string run_param(const Run& r) {
+  if (r.opts.method == IsolineMethod::plm) return "K=" + std::to_string(r.opts.plm_subdivisions);
+  return "N=" + std::to_string(r.opts.samples);
+}
+
+// Table 1 (+ tolerance rows): one block of rows per case.
+Table accuracy_table(const std::string& title, const std::vector<CaseResult>& results,
+                     bool with_paper) {
+  Table t;
+  t.title = title;
+  t.headers = {"mesh", "function", "c", "method", "N or K", "faces", "crossed faces", "points",
+               "ms sampling", "ms crossings", "ms power_diagram", "ms refinement", "ms chaining",
+               "ms total", "E_avg x1e3", "E_max x1e3"};
+  if (with_paper) {
+    t.headers.push_back("paper E_max x1e3");
+    t.headers.push_back("paper/ours");
+  }
+  t.headers.push_back("dist bound");
+  for (const CaseResult& cr : results) {
+    std::vector<Cell> head = {text(cr.cs.mesh), text(cr.cs.func), {num_label(cr.cs.c), cr.cs.c}};
+    if (!cr.error.empty()) {
+      std::vector<Cell> row = head;
+      row.push_back(text("error: " + cr.error));
+      t.rows.push_back(row);
+      continue;
+    }
+    for (int i = 0; i < kRunCount; ++i) {
+      const Run& r = cr.runs[i];
+      std::vector<Cell> row = head;
+      std::string label = r.label;
+      if (i == kPlmMatched && cr.matched_k == 0 && r.ok()) label = "plm matched (none<=32)";
+      row.push_back(text(label));
+      row.push_back(text(run_param(r)));
+      row.push_back(count(cr.faces));
+      if (!r.ok()) {
+        row.push_back(text("error: " + r.error));
+        t.rows.push_back(row);
+        continue;
+      }
+      const IsolineStats& s = r.last;
+      row.push_back(count(s.crossed_faces));
+      row.push_back(count(s.points));
+      row.push_back(ms(median(r.sampling)));
+      row.push_back(ms(median(r.crossings)));
+      row.push_back(ms(median(r.power_diagram)));
+      row.push_back(ms(median(r.refinement)));
+      row.push_back(ms(median(r.chaining)));
+      row.push_back(ms(median(r.total)));
+      row.push_back(scaled(s.e_avg * 1e3));
+      row.push_back(scaled(s.e_max * 1e3));
+      if (with_paper) {
+        if (i == kPow10 && std::isfinite(cr.cs.paper_emax)) {
+          row.push_back(scaled(cr.cs.paper_emax));
+          double ours = s.e_max * 1e3;
+          row.push_back(ratio(ours > 0 ? cr.cs.paper_emax / ours
+                                       : std::numeric_limits<double>::infinity()));
+        } else {
+          row.push_back(text(""));
+          row.push_back(text(""));
+        }
+      }
+      row.push_back(sci(s.distance_bound));
+      t.rows.push_back(row);
+    }
+  }
+  return t;
+}
+
+Table sampling_table(const std::vector<CaseResult>& results) {
+  Table t;
+  t.title = "sampling alone (N=10) vs total extraction (power N=10)";
+  t.headers = {"mesh", "function", "c", "V", "E", "points (V+N*E)", "ms eval only",
+               "ms core sampling phase", "ms total", "total/eval", "target <= 3"};
+  for (const CaseResult& cr : results) {
+    if (!cr.error.empty() || !cr.runs[kPow10].ok()) continue;
+    const Run& r = cr.runs[kPow10];
+    double eval = median(cr.sampling_alone), total = median(r.total);
+    double q = total / eval;
+    t.rows.push_back({text(cr.cs.mesh), text(cr.cs.func), {num_label(cr.cs.c), cr.cs.c},
+                      count(cr.steiner.vertices), count(cr.steiner.edges),
+                      count(cr.steiner.points.size()), ms(eval), ms(median(r.sampling)), ms(total),
+                      ratio(q), text(q <= 3 ? "yes" : "NO")});
+  }
+  t.notes.push_back(
+      "eval only: value+gradient at the V + N*E Steiner points, 1024 points per parallel_for "
+      "batch on the default pool (edge table built by the benchmark). The core's sampling "
+      "phase also builds its edge table and the point list.");
+  return t;
+}
+
+Table plm_table(const std::vector<CaseResult>& results) {
+  Table t;
+  t.title = "PLM vs power at matched accuracy";
+  t.headers = {"mesh", "function", "c", "power N=10 ms", "power E_max x1e3", "PLM K",
+               "PLM ms", "PLM E_max x1e3", "PLM/power time", "PLM search (K: E_max x1e3)"};
+  for (const CaseResult& cr : results) {
+    if (!cr.error.empty()) continue;
+    const Run& p = cr.runs[kPow10];
+    const Run& m = cr.runs[kPlmMatched];
+    if (!p.ok()) continue;
+    std::vector<Cell> row = {text(cr.cs.mesh), text(cr.cs.func), {num_label(cr.cs.c), cr.cs.c},
+                             ms(median(p.total)), scaled(p.last.e_max * 1e3)};
+    if (!m.ok()) {
+      row.push_back(text("error: " + m.error));
+    } else {
+      row.push_back(cr.matched_k ? integer(cr.matched_k)
+                                 : text(">32 (K=" + std::to_string(m.opts.plm_subdivisions) + ")"));
+      row.push_back(ms(median(m.total)));
+      row.push_back(scaled(m.last.e_max * 1e3));
+      row.push_back(ratio(median(m.total) / median(p.total)));
+    }
+    while (row.size() < t.headers.size() - 1) row.push_back(text(""));
+    row.push_back(text(cr.plm_search));
+    t.rows.push_back(row);
+  }
+  t.notes.push_back(
+      "PLM K: smallest K in {2,3,4,6,8,12,16,24,32} with E_max <= power N=10's E_max; "
+      "'>32' means none reached it (the K=32 run is shown).");
+  return t;
+}
+
+Table speed_table(const std::vector<Bench::SpeedRow>& rows, int reps) {
+  Table t;
+  t.title = "speed target (power N=10, in-process total)";
+  t.headers = {"mesh", "faces", "function", "c", "threads", "crossed faces", "points",
+               "runs", "median ms total", "min ms total", "median ms sampling", "target < 60 ms (2 threads)"};
+  for (const auto& r : rows) {
+    std::vector<Cell> row = {text(r.cs.mesh), count(r.faces), text(r.cs.func),
+                             {num_label(r.cs.c), r.cs.c}, integer(r.threads)};
+    if (!r.run.ok()) {
+      row.push_back(text("error: " + r.run.error));
+      t.rows.push_back(row);
+      continue;
+    }
+    double med = median(r.run.total);
+    double mn = *std::min_element(r.run.total.begin(), r.run.total.end());
+    row.push_back(count(r.run.last.crossed_faces));
+    row.push_back(count(r.run.last.points));
+    row.push_back(count(r.run.total.size()));
+    row.push_back(ms(med));
+    row.push_back(ms(mn));
+    row.push_back(ms(median(r.run.sampling)));
+    row.push_back(text(r.threads == 2 ? (med * 1e3 < 60 ? "yes" : "NO") : ""));
+    t.rows.push_back(row);
+  }
+  t.notes.push_back("Median over " + std::to_string(reps) +
+                    " runs per row after one warm-up run; the 1- and 2-thread runs alternate. "
+                    "Hardware threads on this machine: " +
+                    std::to_string(std::thread::hardware_concurrency()) + ".");
+  return t;
+}
+
+// Things worth a look, found by simple consistency checks.
+std::vector<std::string> observations(const std::vector<CaseResult>& results) {
+  std::vector<std::string> out;
+  for (const CaseResult& cr : results) {
+    std::string where = cr.cs.mesh + " " + cr.cs.func + " c=" + num_label(cr.cs.c);
+    if (!cr.error.empty()) {
+      out.push_back(where + ": could not load: " + cr.error);
+      continue;
+    }
+    std::string unconverged;  // one line per case, not per run
+    for (const Run& r : cr.runs) {
+      std::string what = where + " " + r.label + " " + run_param(r);
+      if (!r.error.empty()) {
+        out.push_back(what + ": threw: " + r.error);
+        continue;
+      }
+      if (!r.ok()) continue;
+      const IsolineStats& s = r.last;
+      if (s.unconverged_points)
+        unconverged += (unconverged.empty() ? "" : ", ") + r.label +
+                       " " + run_param(r) + ": " + std::to_string(s.unconverged_points);
+      if (s.unresolved_regions)
+        out.push_back(what + ": " + std::to_string(s.unresolved_regions) + " unresolved regions");
+      if (s.nan_points) out.push_back(what + ": " + std::to_string(s.nan_points) + " NaN samples");
+      if (r.opts.tolerance > 0 && s.distance_bound > r.opts.tolerance)
+        out.push_back(what + ": distance bound " + sci(s.distance_bound).text +
+                      " exceeds the tolerance " + sci(r.opts.tolerance).text + " (" +
+                      std::to_string(s.points) + " points)");
+      if (s.points == 0) out.push_back(what + ": no output points");
+    }
+    if (!unconverged.empty())
+      out.push_back(where + ": refined points missing refine_tolerance (unconverged_points): " +
+                    unconverged);
+    const Run& p10 = cr.runs[kPow10];
+    const Run& p20 = cr.runs[kPow20];
+    const Run& l1 = cr.runs[kPlm1];
+    if (p10.ok() && l1.ok() && p10.last.e_max > l1.last.e_max)
+      out.push_back(where + ": power N=10 E_max " + scaled(p10.last.e_max * 1e3).text +
+                    " x1e-3 is worse than plain linear PLM K=1's " +
+                    scaled(l1.last.e_max * 1e3).text);
+    if (p10.ok() && p20.ok() && p20.last.e_max > 1.5 * p10.last.e_max)
+      out.push_back(where + ": E_max grows from N=10 (" + scaled(p10.last.e_max * 1e3).text +
+                    ") to N=20 (" + scaled(p20.last.e_max * 1e3).text + ") x1e-3");
+    if (p10.ok() && p20.ok() && p20.last.distance_bound > 2 * p10.last.distance_bound)
+      out.push_back(where + ": distance bound grows from N=10 (" + sci(p10.last.distance_bound).text +
+                    ") to N=20 (" + sci(p20.last.distance_bound).text + ")");
+    if (p10.ok() && (p10.last.crossed_faces != l1.last.crossed_faces) && l1.ok()) {
+      // Power may find more (curves between samples); far fewer is odd.
+      if (p10.last.crossed_faces * 10 < l1.last.crossed_faces * 9)
+        out.push_back(where + ": power N=10 crosses " + std::to_string(p10.last.crossed_faces) +
+                      " faces, PLM K=1 " + std::to_string(l1.last.crossed_faces));
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Args args = parse_args(argc, argv);
+  Bench bench(args);
+  const bool do2 = args.cases == "all" || args.cases == "table2";
+  const bool do3 = args.cases == "all" || args.cases == "table3";
+  const bool dos = args.cases == "all" || args.cases == "speed";
+
+  std::printf("# isoslice benchmark\n\n");
+  std::printf("repeat=%d (medians), threads=%u (0 = all: %u hardware threads), quick=%s, cases=%s, "
+              "data=%s. Meshes normalized into [-1,1]^3. E_avg/E_max: |f - c| over 8 points "
+              "per output segment, x1e3 as in the paper.\n\n",
+              args.repeat, args.threads, std::thread::hardware_concurrency(),
+              args.quick ? "yes" : "no", args.cases.c_str(), args.data.c_str());
+  std::fflush(stdout);
+
+  std::vector<Table> tables;
+  std::vector<CaseResult> all;
+  if (do2) {
+    std::vector<CaseResult> res;
+    for (const Case& cs : table2_cases(args.quick)) res.push_back(bench.bench_case(cs));
+    Table t = accuracy_table("accuracy and time per phase: Table 2 cases", res, true);
+    t.notes.push_back(
+        "Paper E_max: the paper's Table 2 'Ours' (N=10), shown on the power N=10 row; "
+        "paper/ours > 1 means our E_max is smaller.");
+    t.notes.push_back(
+        "Our meshes are not the paper's: bunny00.off has 75.4K faces (paper: Bunny 7K), "
+        "bear.off 27.6K (paper: Bear 20K), so errors are not directly comparable (finer "
+        "triangles give shorter segments and smaller chord errors).");
+    t.notes.push_back(
+        "dist bound: the core's first-order estimate of the largest distance of a segment from "
+        "the isoline (model units, mesh in [-1,1]^3).");
+    print_table(stdout, t);
+    tables.push_back(std::move(t));
+    all.insert(all.end(), std::make_move_iterator(res.begin()), std::make_move_iterator(res.end()));
+  }
+  if (do3) {
+    std::vector<CaseResult> res;
+    for (const Case& cs : table3_cases(args.quick)) res.push_back(bench.bench_case(cs));
+    Table t = accuracy_table("accuracy and time per phase: Table 3 cases (non-closed meshes, c=0)",
+                             res, false);
+    t.notes.push_back(
+        "The paper's Table 3 uses N=20 on Holes 26K / Beetle 38K; our holes.off has 8.3K faces "
+        "and elephant-with-holes.off 4.5K, so only the trends compare.");
+    print_table(stdout, t);
+    tables.push_back(std::move(t));
+    all.insert(all.end(), std::make_move_iterator(res.begin()), std::make_move_iterator(res.end()));
+  }
+  if (!all.empty()) {
+    Table s = sampling_table(all);
+    print_table(stdout, s);
+    tables.push_back(std::move(s));
+    Table p = plm_table(all);
+    print_table(stdout, p);
+    tables.push_back(std::move(p));
+  }
+  if (dos) {
+    std::vector<Bench::SpeedRow> rows;
+    for (const Case& cs : speed_cases(args.quick)) {
+      auto r = bench.bench_speed(cs);
+      rows.insert(rows.end(), r.begin(), r.end());
+    }
+    const int reps = args.quick && !args.repeat_given ? 3 : std::max(7, args.repeat);
+    Table t = speed_table(rows, reps);
+    print_table(stdout, t);
+    tables.push_back(std::move(t));
+  }
+  if (!all.empty()) {
+    Table o;
+    o.title = "observations";
+    o.headers = {"#", "observation"};
+    std::vector<std::string> obs = observations(all);
+    for (size_t i = 0; i < obs.size(); ++i) o.rows.push_back({count(i + 1), text(obs[i])});
+    if (obs.empty()) o.notes.push_back("No consistency check fired.");
+    print_table(stdout, o);
+    tables.push_back(std::move(o));
+  }
+  if (!args.json.empty() && !write_json(args.json, args, tables)) {
+    std::fprintf(stderr, "isoslice-bench: cannot write %s\n", args.json.c_str());
+    return 1;
+  }
+  return 0;
+}
