@@ -1,9 +1,8 @@
 // isoslice-bench: accuracy and per-phase timing of extract_isolines on the
 // paper's Table 2 / Table 3 style cases, printed as Markdown tables.
 //
-// Every timing is a median over --repeat runs made in this process, with the
-// configurations of one case run round-robin so that drift (frequency
-// scaling, other load) hits all of them alike. E_avg / E_max come from the
+// Every timing is a median over --repeat runs made in this process, each
+// configuration run back to back after one warm-up run. E_avg / E_max come from the
 // core's own statistics (|f - c| along the output segments, paper 4.1).
 //
 // Usage: isoslice-bench [--data DIR] [--threads T] [--repeat N] [--quick]
@@ -219,6 +218,10 @@ struct Run {
   std::string error;  // non-empty if extraction threw
 
   bool ok() const { return error.empty() && !total.empty(); }
+  void clear_times() {
+    for (auto* v : {&sampling, &crossings, &power_diagram, &refinement, &chaining, &total})
+      v->clear();
+  }
   void add(const IsolineStats& s) {
     last = s;
     sampling.push_back(s.seconds.sampling);
@@ -479,7 +482,7 @@ struct CaseResult {
   int matched_k = 0;         // 0: no K in kPlmSearch reached power N=10's E_max
   std::string plm_search;    // "K=2: 1.23, K=3: ..." (E_max x1e3)
   SteinerPoints steiner;     // N = 10
-  std::vector<double> sampling_alone;
+  std::vector<double> sampling_alone;  // seconds, one per repeat
   std::string error;         // mesh or field could not be loaded
 };
 
@@ -514,50 +517,50 @@ class Bench {
     cr.runs[kPlm1] = make_run("plm", plm_opts(1, t));
     cr.runs[kPlmMatched] = make_run("plm matched", plm_opts(1, t));
 
-    // First pass: one run each; it also gives the deterministic E_max that
-    // the PLM search compares against.
-    for (int i = 0; i < kPlmMatched; ++i) run_once(cr.runs[i], *mesh, *field, cs.c);
-    progress(cs, "first pass done");
+    // Each configuration runs back to back: one warm-up, then the timed
+    // repeats. (Round-robin across configurations let the allocations of a
+    // large run, e.g. PLM K=24, slow the next configuration's first phase.)
+    std::vector<double> vals;
+    std::vector<Vec3> grads;
+    cr.steiner = steiner_points(*mesh, 10);  // sampling-alone timing, N = 10
+    for (int i = 0; i < kPlmMatched; ++i) {
+      Run& r = cr.runs[i];
+      run_once(r, *mesh, *field, cs.c);  // warm-up; its counts and errors are kept
+      r.clear_times();
+      for (int k = 0; k < args_.repeat; ++k) run_once(r, *mesh, *field, cs.c);
+      if (i == kPow10) {
+        time_sampling(*field, cr.steiner, vals, grads, t);  // warm-up
+        for (int k = 0; k < args_.repeat; ++k)
+          cr.sampling_alone.push_back(time_sampling(*field, cr.steiner, vals, grads, t));
+      }
+    }
+    progress(cs, "power and PLM K=1 done");
 
-    // Smallest K whose E_max reaches power N=10's.
+    // Smallest K whose E_max reaches power N=10's (E_max is deterministic:
+    // one run per K); the last probe is the matched run's warm-up.
     Run& matched = cr.runs[kPlmMatched];
     if (cr.runs[kPow10].ok()) {
       const double target = cr.runs[kPow10].last.e_max;
       for (int k : kPlmSearch) {
         Run probe = make_run("plm", plm_opts(k, t));
         run_once(probe, *mesh, *field, cs.c);
-        if (!probe.ok()) {
-          cr.plm_search += (cr.plm_search.empty() ? "" : ", ") + std::string("K=") +
-                           std::to_string(k) + ": error";
-          matched = probe;
-          matched.label = "plm matched";
-          break;
-        }
-        cr.plm_search += (cr.plm_search.empty() ? "" : ", ") + std::string("K=") +
-                         std::to_string(k) + ": " + scaled(probe.last.e_max * 1e3).text;
         matched = probe;
         matched.label = "plm matched";
+        cr.plm_search += (cr.plm_search.empty() ? "" : ", ") + std::string("K=") +
+                         std::to_string(k) + ": " +
+                         (probe.ok() ? scaled(probe.last.e_max * 1e3).text : "error");
+        if (!probe.ok()) break;
         if (probe.last.e_max <= target) {
           cr.matched_k = k;
           break;
         }
       }
+      matched.clear_times();
+      for (int k = 0; k < args_.repeat; ++k) run_once(matched, *mesh, *field, cs.c);
     } else {
       matched.error = "power N=10 failed";
     }
     progress(cs, ("PLM search: " + cr.plm_search).c_str());
-
-    // Steiner points for the sampling-alone timing (N = 10, as the power run).
-    cr.steiner = steiner_points(*mesh, 10);
-    std::vector<double> vals;
-    std::vector<Vec3> grads;
-    cr.sampling_alone.push_back(time_sampling(*field, cr.steiner, vals, grads, t));
-
-    // Remaining repeats, round-robin over all configurations.
-    for (int r = 1; r < args_.repeat; ++r) {
-      for (Run& run : cr.runs) run_once(run, *mesh, *field, cs.c);
-      cr.sampling_alone.push_back(time_sampling(*field, cr.steiner, vals, grads, t));
-    }
     progress(cs, "done");
     return cr;
   }
@@ -586,9 +589,7 @@ class Bench {
     for (unsigned t : {1u, 2u}) {
       SpeedRow r{cs, mesh->num_faces(), t, make_run("power", power_opts(10, t))};
       run_once(r.run, *mesh, *field, cs.c);  // warm-up
-      r.run.total.clear();
-      r.run.sampling.clear(), r.run.crossings.clear(), r.run.power_diagram.clear();
-      r.run.refinement.clear(), r.run.chaining.clear();
+      r.run.clear_times();
       rows.push_back(std::move(r));
     }
     // Alternate the thread counts run by run.
