@@ -789,45 +789,7 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
       pc = build();
     }
   }
-  if (ambiguous) {
-    for (int round = 0; round < 4 && pc.ok; ++round) {
-      std::vector<Vec3> probe;
-      std::vector<int8_t> probe_sign;
-      constexpr int kPerChord = 15;
-      for (auto [a, b] : pc.same_sign_chords) {
-        for (int q = 1; q <= kPerChord; ++q) {
-          double t = double(q) / (kPerChord + 1);
-          probe.push_back(fr.to3d(sites[a].position + t * (sites[b].position - sites[a].position)));
-          probe_sign.push_back(sites[a].sign);
-        }
-      }
-      if (probe.empty()) break;
-      std::vector<double> pv(probe.size());
-      std::vector<Vec3> pg(probe.size());
-      std::vector<uint32_t> pf(probe.size(), static_cast<uint32_t>(f));
-      ex.field.evaluate(probe, pf, pv, pg);
-      bool added = false;
-      for (size_t q = 0; q < probe.size(); ++q) {
-        double sv = pv[q] - c;
-        int sg = sign_of(sv, ex.opts.zero_tolerance);
-        if (sg == 0 || sg == probe_sign[q] || !std::isfinite(sv)) continue;
-        PowerSite site;
-        site.position = fr.to2d(probe[q]);
-        double r = std::abs(sv) / norm(fr.tangential(pg[q]));
-        double d_opp = INFINITY;
-        for (const PowerSite& o : sites)
-          if (o.sign != sg) d_opp = std::min(d_opp, norm(o.position - site.position));
-        if (!std::isfinite(r)) r = 0.5 * d_opp;
-        site.weight = std::pow(std::min(r, d_opp), 2);
-        site.sign = static_cast<int8_t>(sg);
-        sites.push_back(site);
-        added = true;
-        q = (q / kPerChord + 1) * kPerChord - 1;  // one contradiction per chord
-      }
-      if (!added) break;
-      pc = build();
-    }
-  }
+
   auto piece_between = [&](int s_ev, int e_ev) {
     CurvePiece p;
     p.face = static_cast<uint32_t>(f);
