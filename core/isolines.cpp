@@ -274,20 +274,53 @@ struct FacePieces {
 // ---------------------------------------------------------------------------
 // Sampling (step 1): f at every vertex and at per_edge Steiner points per edge.
 
-void sample_field(Extraction& ex) {
+// Parameter u in (0, 1) where the cubic Hermite interpolant of a segment
+// (values fa, fb; slopes da, db scaled to the segment) turns, and the
+// interpolant's value there.
+double hermite_turning_point(double fa, double fb, double da, double db, double& value) {
+  // Root in (0, 1) of the interpolant's derivative a u^2 + b u + c.
+  double qa = 6 * (fa - fb) + 3 * (da + db), qb = -6 * (fa - fb) - 4 * da - 2 * db, qc = da;
+  double u = 0.5;
+  if (std::abs(qa) > 1e-300) {
+    double disc = qb * qb - 4 * qa * qc;
+    if (disc >= 0) {
+      double sq = std::sqrt(disc);
+      double u1 = (-qb - sq) / (2 * qa), u2 = (-qb + sq) / (2 * qa);
+      u = (u1 > 0 && u1 < 1) ? u1 : u2;
+    }
+  } else if (std::abs(qb) > 1e-300) {
+    u = -qc / qb;
+  }
+  if (!(u > 1e-6 && u < 1 - 1e-6)) u = 0.5;
+  double u2 = u * u, u3 = u2 * u;
+  value = (2 * u3 - 3 * u2 + 1) * fa + (u3 - 2 * u2 + u) * da + (-2 * u3 + 3 * u2) * fb +
+          (u3 - u2) * db;
+  return u;
+}
+
+// Samples f in two passes so that memory stays proportional to the curve,
+// not to the mesh. Pass 1 evaluates every Steiner point in small per-thread
+// batches and keeps only each edge's value range (and whether f turns
+// toward an isovalue between two samples). A face is active if the range of
+// its edges contains an isovalue; pass 2 evaluates and stores the samples of
+// the edges of active faces. Inactive edges keep no samples: no isovalue
+// lies within their range, so they carry no crossing.
+void sample_field(Extraction& ex, std::span<const double> isovalues,
+                  std::vector<uint8_t>& edge_nan, size_t& nan_points) {
   const size_t ne = ex.et.edges.size();
-  ex.sample_offset.resize(ne + 1);
-  for (size_t e = 0; e <= ne; ++e) ex.sample_offset[e] = static_cast<uint32_t>(e * ex.per_edge);
-  ex.sample_param.resize(ne * ex.per_edge);
-  for (size_t e = 0; e < ne; ++e)
-    for (int j = 0; j < ex.per_edge; ++j)
-      ex.sample_param[e * ex.per_edge + j] = double(j + 1) / double(ex.per_edge + 1);
-  const size_t total = ex.nv + ex.sample_param.size();
-  ex.value.resize(total);
-  ex.grad.resize(total);
-  // Points are generated chunk by chunk into small per-thread buffers and
-  // evaluated straight into the sample arrays: materializing every point
-  // first would double the memory traffic of this, the dominant phase.
+  const int n = ex.per_edge;
+  const double ztol = ex.opts.zero_tolerance;
+  const bool look_for_dips = ex.opts.method == IsolineMethod::power && ex.opts.find_hidden_components;
+  std::vector<double> sorted(isovalues.begin(), isovalues.end());
+  std::sort(sorted.begin(), sorted.end());
+  auto contains_isovalue = [&](double lo, double hi) {
+    auto it = std::lower_bound(sorted.begin(), sorted.end(), lo - ztol);
+    return it != sorted.end() && *it <= hi + ztol;
+  };
+
+  ex.value.resize(ex.nv);
+  ex.grad.resize(ex.nv);
+  std::atomic<size_t> nan_count{0};
   ParallelOptions p = ex.par;
   p.grain = kEvalBatch;
   parallel_for(
@@ -299,12 +332,116 @@ void sample_field(Extraction& ex) {
           pts[v - b] = ex.mesh.vertex(v);
           faces[v - b] = ex.et.vertex_face[v];
         }
-        ex.field.evaluate(pts, faces, std::span<double>(ex.value).subspan(b, e - b),
-                          std::span<Vec3>(ex.grad).subspan(b, e - b));
+        std::span<double> vals = std::span<double>(ex.value).subspan(b, e - b);
+        ex.field.evaluate(pts, faces, vals, std::span<Vec3>(ex.grad).subspan(b, e - b));
+        size_t bad = 0;
+        for (size_t v = b; v < e; ++v) bad += ex.et.vertex_face[v] != kNone && !std::isfinite(ex.value[v]);
+        nan_count += bad;
       },
       p);
-  const size_t edges_per_chunk = std::max<size_t>(1, kEvalBatch / std::max(1, ex.per_edge));
+
+  // Pass 1.
+  std::vector<double> lo(ne), hi(ne);
+  edge_nan.assign(ne, 0);
+  const size_t edges_per_chunk = std::max<size_t>(1, kEvalBatch / std::max(1, n));
   p.grain = edges_per_chunk;
+  if (n > 0) {
+    parallel_for(
+        ne,
+        [&](size_t b, size_t e) {
+          const size_t m = (e - b) * n;
+          std::vector<Vec3> pts(m), grads(m);
+          std::vector<uint32_t> faces(m);
+          std::vector<double> vals(m);
+          for (size_t ed = b; ed < e; ++ed) {
+            const uint32_t edge = static_cast<uint32_t>(ed);
+            uint32_t face = ex.et.edge_faces[ex.et.edge_face_offsets[ed]];
+            for (int j = 0; j < n; ++j) {
+              size_t id = (ed - b) * n + j;
+              pts[id] = ex.edge_point(edge, double(j + 1) / double(n + 1));
+              faces[id] = face;
+            }
+          }
+          ex.field.evaluate(pts, faces, vals, grads);
+          size_t bad = 0;
+          for (size_t ed = b; ed < e; ++ed) {
+            const Edge& edg = ex.et.edges[ed];
+            const Vec3 dir = ex.mesh.vertex(edg.v1) - ex.mesh.vertex(edg.v0);
+            const double h = 1.0 / (n + 1);
+            double l = std::min(ex.value[edg.v0], ex.value[edg.v1]);
+            double u = std::max(ex.value[edg.v0], ex.value[edg.v1]);
+            bool nan_edge = !std::isfinite(l) || !std::isfinite(u);
+            double fa = ex.value[edg.v0], da = dot(ex.grad[edg.v0], dir) * h;
+            for (int j = 0; j <= n; ++j) {
+              const size_t id = (ed - b) * n + j;
+              double fb = j < n ? vals[id] : ex.value[edg.v1];
+              double db = (j < n ? dot(grads[id], dir) : dot(ex.grad[edg.v1], dir)) * h;
+              if (j < n && !std::isfinite(fb)) {
+                ++bad;
+                nan_edge = true;
+              }
+              l = std::min(l, fb), u = std::max(u, fb);
+              if (look_for_dips && da * db < 0 && std::isfinite(da + db)) {
+                // f turns between the samples: widen the range by the
+                // estimated turning value, twice over, so a dip that
+                // reaches an isovalue keeps its faces active.
+                double turn;
+                hermite_turning_point(fa, fb, da, db, turn);
+                double near = da < 0 ? std::min(fa, fb) : std::max(fa, fb);
+                double reach = turn + (turn - near);
+                if (std::isfinite(reach)) l = std::min(l, reach), u = std::max(u, reach);
+              }
+              fa = fb, da = db;
+            }
+            lo[ed] = l, hi[ed] = u;
+            edge_nan[ed] = nan_edge;
+          }
+          nan_count += bad;
+        },
+        p);
+  } else {
+    for (size_t ed = 0; ed < ne; ++ed) {
+      const Edge& edg = ex.et.edges[ed];
+      lo[ed] = std::min(ex.value[edg.v0], ex.value[edg.v1]);
+      hi[ed] = std::max(ex.value[edg.v0], ex.value[edg.v1]);
+      edge_nan[ed] = !std::isfinite(lo[ed]) || !std::isfinite(hi[ed]);
+    }
+  }
+  for (size_t ed = 0; ed < ne; ++ed) {
+    const Edge& edg = ex.et.edges[ed];
+    edge_nan[ed] |= !std::isfinite(ex.value[edg.v0]) || !std::isfinite(ex.value[edg.v1]);
+  }
+  nan_points = nan_count.load();
+  ex.evaluations += ex.nv + ne * n;
+
+  // Active edges: those of faces whose range holds an isovalue. PLM keeps
+  // every edge, since its interior grid can hold loops the edges miss.
+  std::vector<uint8_t> active(ne, ex.opts.method == IsolineMethod::plm ? 1 : 0);
+  if (ex.opts.method != IsolineMethod::plm) {
+    for (size_t f = 0; f < ex.mesh.num_faces(); ++f) {
+      if (ex.et.degenerate[f]) continue;
+      double l = INFINITY, u = -INFINITY;
+      bool bad = false;
+      for (int k = 0; k < 3; ++k) {
+        uint32_t e = ex.et.face_edges[3 * f + k];
+        l = std::min(l, lo[e]), u = std::max(u, hi[e]);
+        bad |= edge_nan[e];
+      }
+      if (bad || contains_isovalue(l, u))
+        for (int k = 0; k < 3; ++k) active[ex.et.face_edges[3 * f + k]] = 1;
+    }
+  }
+
+  // Pass 2.
+  ex.sample_offset.assign(ne + 1, 0);
+  for (size_t e = 0; e < ne; ++e) ex.sample_offset[e + 1] = ex.sample_offset[e] + (active[e] ? n : 0);
+  ex.sample_param.resize(ex.sample_offset[ne]);
+  for (size_t e = 0; e < ne; ++e)
+    for (int j = 0; j < ex.edge_sample_count(static_cast<uint32_t>(e)); ++j)
+      ex.sample_param[ex.sample_offset[e] + j] = double(j + 1) / double(n + 1);
+  const size_t total = ex.nv + ex.sample_param.size();
+  ex.value.resize(total);
+  ex.grad.resize(total);
   parallel_for(
       ne,
       [&](size_t b, size_t e) {
@@ -325,7 +462,7 @@ void sample_field(Extraction& ex) {
                           std::span<Vec3>(ex.grad).subspan(first, last - first));
       },
       p);
-  ex.evaluations += total;
+  if (ex.opts.method != IsolineMethod::plm) ex.evaluations += total - ex.nv;
 }
 
 // Finds isoline crossings that the uniform samples step over: where f along
@@ -348,6 +485,7 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
       const Edge& ed = ex.et.edges[e];
       const Vec3 dir = ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0);
       const int n = ex.edge_sample_count(e);
+      if (n == 0 && ex.per_edge > 0) continue;  // inactive: no isovalue in its range
       auto id_at = [&](int k) { return k == 0 ? ed.v0 : (k == n + 1 ? ed.v1 : ex.edge_sample(e, k - 1)); };
       auto t_at = [&](int k) { return k == 0 ? 0.0 : (k == n + 1 ? 1.0 : ex.sample_t(e, k - 1)); };
       for (int k = 0; k <= n; ++k) {
@@ -365,20 +503,8 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
           if (sa == sb && sa != 0 && ((sa > 0) == (da < 0))) relevant = true;
         }
         if (!relevant) continue;
-        // Root in (0, 1) of the Hermite derivative: a u^2 + b u + c.
-        double qa = 6 * (fa - fb) + 3 * (da + db), qb = -6 * (fa - fb) - 4 * da - 2 * db, qc = da;
-        double u = 0.5;
-        if (std::abs(qa) > 1e-300) {
-          double disc = qb * qb - 4 * qa * qc;
-          if (disc >= 0) {
-            double sq = std::sqrt(disc);
-            double u1 = (-qb - sq) / (2 * qa), u2 = (-qb + sq) / (2 * qa);
-            u = (u1 > 0 && u1 < 1) ? u1 : u2;
-          }
-        } else if (std::abs(qb) > 1e-300) {
-          u = -qc / qb;
-        }
-        if (!(u > 1e-6 && u < 1 - 1e-6)) u = 0.5;
+        double turn;
+        double u = hermite_turning_point(fa, fb, da, db, turn);
         cands.push_back({e, k - 1, t_at(k) + u * h});
       }
     }
@@ -1442,6 +1568,8 @@ void error_statistics(Extraction& ex, const IsolineResult& r, IsolineStats& st) 
   ex.evaluate(ss.points, ss.faces, ss.values, ss.grads);
   double sum = 0, emax = 0, dmax = 0;
   size_t counted = 0;
+  uint32_t frame_face = kNone;  // consecutive samples share faces: reuse the frame
+  FaceFrame frame{};
   for (size_t i = 0; i < ss.points.size(); ++i) {
     double e = std::abs(ss.values[i] - r.isovalues[iso_of[i]]);
     if (!std::isfinite(e)) continue;
@@ -1449,7 +1577,10 @@ void error_statistics(Extraction& ex, const IsolineResult& r, IsolineStats& st) 
     emax = std::max(emax, e);
     ++counted;
     Vec3 g = ss.grads[i];
-    if (ss.faces[i] != kNone) g = face_frame(ex.mesh, ss.faces[i]).tangential(g);
+    if (ss.faces[i] != kNone) {
+      if (ss.faces[i] != frame_face) frame = face_frame(ex.mesh, frame_face = ss.faces[i]);
+      g = frame.tangential(g);
+    }
     double gn = norm(g);
     if (gn > 0 && std::isfinite(gn)) dmax = std::max(dmax, e / gn);
   }
@@ -1506,23 +1637,12 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   st.edges = ex.et.edges.size();
   st.degenerate_faces = ex.et.num_degenerate;
   ex.report(IsolinePhase::sampling, 0, 1);
-  sample_field(ex);
+  // NaN samples disable their edges and faces.
+  std::vector<uint8_t> edge_nan, face_nan(mesh.num_faces(), 0);
+  sample_field(ex, isovalues, edge_nan, st.nan_points);
   if (opts.method == IsolineMethod::power && opts.find_hidden_components)
     st.hidden_components += add_hidden_crossing_samples(ex, isovalues);
-
-  // NaN samples disable their edges and faces.
-  const size_t ne = ex.et.edges.size();
-  std::vector<uint8_t> edge_nan(ne, 0), face_nan(mesh.num_faces(), 0);
-  for (double v : ex.value)
-    if (!std::isfinite(v)) ++st.nan_points;
   if (st.nan_points) {
-    for (size_t e = 0; e < ne; ++e) {
-      const Edge& ed = ex.et.edges[e];
-      bool bad = !std::isfinite(ex.value[ed.v0]) || !std::isfinite(ex.value[ed.v1]);
-      for (int j = 0; j < ex.edge_sample_count(static_cast<uint32_t>(e)) && !bad; ++j)
-        bad = !std::isfinite(ex.value[ex.edge_sample(static_cast<uint32_t>(e), j)]);
-      edge_nan[e] = bad;
-    }
     for (size_t f = 0; f < mesh.num_faces(); ++f) {
       if (ex.et.degenerate[f]) continue;
       for (int k = 0; k < 3; ++k)
