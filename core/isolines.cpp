@@ -1325,8 +1325,19 @@ size_t place_singular_points(Extraction& ex, std::vector<CurvePiece>& pieces,
   return singular;
 }
 
+// Distance from a point on a segment to the isoline, bounded two ways: the
+// first-order estimate |f - c| / |grad_t f|, and the distance to the nearer
+// segment end, which lies on the isoline. The second keeps the bound finite
+// where the gradient vanishes (singular points), where the first explodes.
+double distance_bound_at(double abs_s, double grad_norm, double end_distance) {
+  double first_order = grad_norm > 0 ? abs_s / grad_norm : INFINITY;
+  if (!std::isfinite(first_order)) first_order = INFINITY;
+  return std::min(first_order, end_distance);
+}
+
 // Segment sample points used for error statistics and the tolerance mode.
 struct SegmentSamples {
+  std::vector<double> end_distance;  // distance to the nearer segment end
   std::vector<Vec3> points;
   std::vector<uint32_t> faces;
   std::vector<double> values;
@@ -1349,9 +1360,11 @@ void enforce_tolerance(Extraction& ex, std::vector<CurvePiece>& pieces,
       size_t nseg = p.begin == kNone ? pts.size() : pts.size() - 1;
       for (size_t j = 0; j < nseg; ++j) {
         Vec3 a = pts[j], b = pts[(j + 1) % pts.size()];
+        const double len = norm(b - a);
         for (int i = 1; i < k; ++i) {
           ss.points.push_back(lerp(a, b, double(i) / k));
           ss.faces.push_back(p.face);
+          ss.end_distance.push_back(len * std::min(i, k - i) / k);
         }
         seg.emplace_back(pi, static_cast<uint32_t>(j));
       }
@@ -1366,7 +1379,8 @@ void enforce_tolerance(Extraction& ex, std::vector<CurvePiece>& pieces,
       FaceFrame fr = face_frame(ex.mesh, p.face);
       for (int i = 1; i < k; ++i) {
         size_t q = sgi * (k - 1) + (i - 1);
-        double d = std::abs(ss.values[q] - c) / norm(fr.tangential(ss.grads[q]));
+        double d = distance_bound_at(std::abs(ss.values[q] - c),
+                                     norm(fr.tangential(ss.grads[q])), ss.end_distance[q]);
         if (!(d <= tol)) {
           split[sgi] = 1;
           ++nsplit;
@@ -1550,15 +1564,18 @@ void error_statistics(Extraction& ex, const IsolineResult& r, IsolineStats& st) 
     const size_t nseg = pl.closed ? n : (n == 0 ? 0 : n - 1);
     for (size_t j = 0; j < nseg; ++j) {
       Vec3 a = pl.points[j], b = pl.points[(j + 1) % n];
+      const double len = norm(b - a);
       for (int i = 0; i < k; ++i) {
         ss.points.push_back(lerp(a, b, double(i) / k));
         ss.faces.push_back(pl.faces[j]);
+        ss.end_distance.push_back(len * std::min(i, k - i) / k);
         iso_of.push_back(pl.iso);
       }
     }
     if (!pl.closed && n > 0) {
       ss.points.push_back(pl.points.back());
       ss.faces.push_back(pl.faces.empty() ? kNone : pl.faces.back());
+      ss.end_distance.push_back(0);
       iso_of.push_back(pl.iso);
     }
   }
@@ -1581,8 +1598,7 @@ void error_statistics(Extraction& ex, const IsolineResult& r, IsolineStats& st) 
       if (ss.faces[i] != frame_face) frame = face_frame(ex.mesh, frame_face = ss.faces[i]);
       g = frame.tangential(g);
     }
-    double gn = norm(g);
-    if (gn > 0 && std::isfinite(gn)) dmax = std::max(dmax, e / gn);
+    dmax = std::max(dmax, distance_bound_at(e, norm(g), ss.end_distance[i]));
   }
   st.e_avg = counted ? sum / counted : 0;
   st.e_max = emax;
