@@ -829,11 +829,53 @@ double site_radius(const Extraction& ex, const FaceFrame& fr, const FaceWork& w,
   return std::min(r, d_opp);
 }
 
+// A sample inside a face whose sign differs from the face's boundary: the
+// seed of a loop that no edge sample sees.
+struct HiddenSite {
+  Vec3 position;
+  double s;  // f - c
+  Vec3 gradient;
+};
+
+// Searches face f, whose boundary samples all have sign `boundary_sign`, for
+// points of the opposite sign: a sub-triangle is ruled out when interval
+// arithmetic over its bounding box excludes c, otherwise its centroid is
+// sampled and, if that does not settle it, it is split in four, down to
+// `depth` levels. Sub-triangles left undecided are counted in `unresolved`.
+void search_hidden_loop(const Extraction& ex, uint32_t f, double c, int boundary_sign, Vec3 a,
+                        Vec3 b, Vec3 d, int depth, std::vector<HiddenSite>& found,
+                        size_t& unresolved) {
+  if (found.size() >= 8) return;
+  Box3 box{{std::min({a.x, b.x, d.x}), std::min({a.y, b.y, d.y}), std::min({a.z, b.z, d.z})},
+           {std::max({a.x, b.x, d.x}), std::max({a.y, b.y, d.y}), std::max({a.z, b.z, d.z})}};
+  std::optional<Interval> range = ex.field.range(box);
+  if (range && !range->contains(c)) return;
+  Vec3 centroid = (1.0 / 3.0) * (a + b + d);
+  double v;
+  Vec3 g;
+  ex.field.evaluate(std::span<const Vec3>(&centroid, 1), std::span<const uint32_t>(&f, 1),
+                    std::span<double>(&v, 1), std::span<Vec3>(&g, 1));
+  const int sg = sign_of(v - c, ex.opts.zero_tolerance);
+  if (sg != 0 && sg != boundary_sign && std::isfinite(v)) {
+    found.push_back({centroid, v - c, g});
+    return;
+  }
+  if (depth == 0 || !range) {
+    ++unresolved;
+    return;
+  }
+  Vec3 ab = 0.5 * (a + b), bd = 0.5 * (b + d), da = 0.5 * (d + a);
+  search_hidden_loop(ex, f, c, boundary_sign, a, ab, da, depth - 1, found, unresolved);
+  search_hidden_loop(ex, f, c, boundary_sign, ab, b, bd, depth - 1, found, unresolved);
+  search_hidden_loop(ex, f, c, boundary_sign, da, bd, d, depth - 1, found, unresolved);
+  search_hidden_loop(ex, f, c, boundary_sign, ab, bd, da, depth - 1, found, unresolved);
+}
+
 void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c, uint32_t iso,
-                FaceWork& w, FaceResult& out) {
+                std::span<const HiddenSite> hidden, FaceWork& w, FaceResult& out) {
   build_boundary(ex, cr, f, c, w);
   out.pieces.clear();
-  if (w.events.empty()) return;
+  if (w.events.empty() && hidden.empty()) return;
   const FaceFrame fr = face_frame(ex.mesh, f);
   const uint32_t m = static_cast<uint32_t>(w.site_item.size());
   std::vector<Vec2> pos2(m);
@@ -854,6 +896,37 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   for (uint32_t i = 0; i < m; ++i) {
     double r = site_radius(ex, fr, w, i, c, pos2);
     sites[i] = {pos2[i], r * r, static_cast<int8_t>(w.items[w.site_item[i]].sign), i};
+  }
+  // A hidden loop gets a grid of interior samples around it as well, so that
+  // its diagram chain runs close to the loop rather than out at the corners.
+  std::vector<HiddenSite> around;
+  if (!hidden.empty()) {
+    constexpr int kGrid = 12;
+    std::vector<Vec3> pts;
+    for (int i = 1; i < kGrid; ++i)
+      for (int j = 1; i + j < kGrid; ++j)
+        pts.push_back(fr.corners[0] + (double(i) / kGrid) * (fr.corners[1] - fr.corners[0]) +
+                      (double(j) / kGrid) * (fr.corners[2] - fr.corners[0]));
+    std::vector<double> vals(pts.size());
+    std::vector<Vec3> grads(pts.size());
+    std::vector<uint32_t> faces(pts.size(), static_cast<uint32_t>(f));
+    ex.field.evaluate(pts, faces, vals, grads);
+    for (size_t q = 0; q < pts.size(); ++q)
+      if (std::isfinite(vals[q]) && sign_of(vals[q] - c, ex.opts.zero_tolerance) != 0)
+        around.push_back({pts[q], vals[q] - c, grads[q]});
+    around.insert(around.end(), hidden.begin(), hidden.end());
+  }
+  for (const HiddenSite& h : around) {
+    PowerSite site;
+    site.position = fr.to2d(h.position);
+    site.sign = static_cast<int8_t>(h.s > 0 ? 1 : -1);
+    double d_opp = INFINITY;
+    for (const PowerSite& o : sites)
+      if (o.sign != site.sign) d_opp = std::min(d_opp, norm(o.position - site.position));
+    double r = std::abs(h.s) / norm(fr.tangential(h.gradient));
+    if (!std::isfinite(r)) r = 0.5 * d_opp;
+    site.weight = std::pow(std::min(r, d_opp), 2);
+    sites.push_back(site);
   }
   // With several pieces in one face the pairing of crossings can be
   // ambiguous (two branches close together, as near a cusp), and a hidden
@@ -1728,10 +1801,59 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
           }
         },
         ParallelOptions{opts.pool, opts.threads, 1024, opts.cancel});
+    // Faces whose boundary has one sign but whose interval range holds c may
+    // hide a loop: search them.
+    std::vector<uint32_t> probe;
+    if (opts.method == IsolineMethod::power && opts.find_hidden_components) {
+      for (size_t f = 0; f < mesh.num_faces(); ++f) {
+        if (kind[f] != 0 || ex.et.degenerate[f] || face_nan[f]) continue;
+        if (opts.hidden_search_reach > 0) {
+          // Lipschitz prefilter: f cannot reach c inside the face if every
+          // corner is farther from c than reach * edge * |grad f|.
+          double gap = INFINITY, slope = 0, edge = 0;
+          for (int k = 0; k < 3; ++k) {
+            uint32_t v = mesh.corner(f, k);
+            gap = std::min(gap, std::abs(ex.value[v] - c));
+            slope = std::max(slope, norm(ex.grad[v]));
+            edge = std::max(edge, norm(mesh.vertex(mesh.corner(f, (k + 1) % 3)) - mesh.vertex(v)));
+          }
+          if (gap > opts.hidden_search_reach * edge * slope) continue;
+        }
+        probe.push_back(static_cast<uint32_t>(f));
+      }
+    }
+    std::vector<std::vector<HiddenSite>> probe_sites(probe.size());
+    std::vector<size_t> probe_unresolved(probe.size(), 0);
+    parallel_for(
+        probe.size(),
+        [&](size_t b, size_t e) {
+          for (size_t i = b; i < e; ++i) {
+            const uint32_t f = probe[i];
+            Vec3 corner[3];
+            for (int k = 0; k < 3; ++k) corner[k] = mesh.vertex(mesh.corner(f, k));
+            int boundary_sign = 0;
+            for (int k = 0; k < 3 && boundary_sign == 0; ++k)
+              boundary_sign = sign_of(ex.value[mesh.corner(f, k)] - c, ztol);
+            if (boundary_sign == 0) continue;
+            search_hidden_loop(ex, f, c, boundary_sign, corner[0], corner[1], corner[2],
+                               opts.hidden_search_depth, probe_sites[i], probe_unresolved[i]);
+          }
+        },
+        ParallelOptions{opts.pool, opts.threads, 16, opts.cancel});
     std::vector<uint32_t> cand;
-    for (size_t f = 0; f < mesh.num_faces(); ++f) {
-      if (kind[f] == 1) cand.push_back(static_cast<uint32_t>(f));
-      if (kind[f] == 2) ++st.faces_at_isovalue;
+    std::vector<int32_t> cand_probe;  // index into probe_sites, or -1
+    {
+      size_t pi = 0;
+      for (size_t f = 0; f < mesh.num_faces(); ++f) {
+        while (pi < probe.size() && probe[pi] < f) ++pi;
+        bool hidden = pi < probe.size() && probe[pi] == f && !probe_sites[pi].empty();
+        if (kind[f] == 1 || hidden) {
+          cand.push_back(static_cast<uint32_t>(f));
+          cand_probe.push_back(hidden ? static_cast<int32_t>(pi) : -1);
+        }
+        if (kind[f] == 2) ++st.faces_at_isovalue;
+      }
+      for (size_t u : probe_unresolved) st.unresolved_regions += u;
     }
     std::vector<FaceResult> face_results(cand.size());
     ex.report(IsolinePhase::power_diagram, 0, cand.size());
@@ -1746,7 +1868,9 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
                        std::span<const double>(plm_interior).subspan(f * plm_per_face, plm_per_face),
                        w, face_results[i]);
             } else {
-              power_face(ex, cr, f, c, iso, w, face_results[i]);
+              std::span<const HiddenSite> hidden;
+              if (cand_probe[i] >= 0) hidden = probe_sites[cand_probe[i]];
+              power_face(ex, cr, f, c, iso, hidden, w, face_results[i]);
             }
           }
         },
@@ -1754,6 +1878,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     std::vector<CurvePiece> pieces;
     for (FaceResult& fr : face_results) {
       if (!fr.pieces.empty()) ++st.crossed_faces;
+      if (opts.method == IsolineMethod::power) st.hidden_components += fr.interior_loops;
       for (CurvePiece& p : fr.pieces) pieces.push_back(std::move(p));
     }
     face_results.clear();

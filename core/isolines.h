@@ -71,6 +71,10 @@ struct IsolineOptions {
   bool find_hidden_components = true;  ///< Look for loops inside triangles and curves that
                                        ///< leave and re-enter an edge between two samples.
   int hidden_search_depth = 4;      ///< Subdivision depth of that search.
+  double hidden_search_reach = 4;   ///< Faces whose corners all differ from c by more than
+                                    ///< reach * longest edge * max |grad f| at the corners are
+                                    ///< not searched. 0 = search every face (slower; then the
+                                    ///< interval bound alone decides).
   int plm_subdivisions = 1;         ///< PLM: each edge split into this many segments (K >= 1);
                                     ///< K = 1 is plain linear interpolation on the mesh.
   int error_samples_per_segment = 8;  ///< Points per output segment for E_avg / E_max.

@@ -287,3 +287,43 @@ TEST(Isolines, CancelFlagStopsExtraction) {
 
 }  // namespace
 }  // namespace isoslice
+
+namespace isoslice {
+namespace {
+
+TEST(Isolines, LoopInsideOneTriangleIsFound) {
+  // A circle of radius 0.2 strictly inside one big triangle: no edge sample
+  // sees it; the interval search does.
+  TriangleMesh tri;
+  tri.positions = {-1, -1, 0, 2, -1, 0, -1, 2, 0};
+  tri.triangles = {0, 1, 2};
+  IsolineOptions opts;
+  opts.tolerance = 1e-4;
+  IsolineResult r = run(tri, "x^2 + y^2", {0.04}, opts);
+  ASSERT_EQ(r.polylines.size(), 1u);
+  EXPECT_TRUE(r.polylines[0].closed);
+  EXPECT_GE(r.stats.hidden_components, 1u);
+  EXPECT_GE(r.polylines[0].points.size(), 8u);
+  for (Vec3 p : r.polylines[0].points) EXPECT_NEAR(std::hypot(p.x, p.y), 0.2, 1e-6);
+  EXPECT_LE(r.stats.distance_bound, 1e-4 * 1.01);
+  // Without the search the loop is invisible.
+  opts.find_hidden_components = false;
+  EXPECT_TRUE(run(tri, "x^2 + y^2", {0.04}, opts).polylines.empty());
+}
+
+TEST(Isolines, CurveLeavingAndReenteringOneEdgeBetweenSamplesIsFound) {
+  // The parabola y = 20 (x - 0.013)^2 - 0.001 dips below the edge y = 0 of
+  // the triangle between two Steiner samples (spacing 1/11).
+  TriangleMesh tri;
+  tri.positions = {-0.5, 0, 0, 0.5, 0, 0, 0, 0.5, 0, 0, -0.5, 0};
+  tri.triangles = {0, 1, 2, 1, 0, 3};
+  IsolineResult r = run(tri, "y - 20*(x - 0.013)^2", {-0.001});
+  ASSERT_EQ(r.polylines.size(), 1u);
+  // Two crossings on the shared edge, one piece in the lower triangle.
+  size_t on_edge = 0;
+  for (const Crossing& c : r.crossings) on_edge += std::abs(c.position.y) < 1e-12;
+  EXPECT_EQ(on_edge, 2u);
+}
+
+}  // namespace
+}  // namespace isoslice
