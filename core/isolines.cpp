@@ -1281,13 +1281,16 @@ CornerPlacement place_corner(Extraction& ex, uint32_t f, double c, Vec3 a3, Vec3
   // critical point of f near the estimate, found by Newton's method on the
   // tangential gradient with a Hessian from differences of exact gradients.
   const double g_branch = std::min(norm(na0), norm(nb0));
+  bool critical = false;
   double s_dummy;
   Vec2 gx = normal2(fr.to3d(x), s_dummy);
   if (norm(gx) < 0.05 * g_branch) {
     Vec2 y = x;
     const double hstep = 1e-6 * scale;
     bool ok = false;
-    for (int it = 0; it < 30; ++it) {
+    // A degenerate critical point (the heart's lower tip, where f vanishes
+    // to third order) makes Newton converge only linearly: allow for that.
+    for (int it = 0; it < 80; ++it) {
       double s0;
       Vec2 g0 = normal2(fr.to3d(y), s0);
       Vec2 gxp = normal2(fr.to3d(y + Vec2{hstep, 0}), s0), gxm = normal2(fr.to3d(y - Vec2{hstep, 0}), s0);
@@ -1299,7 +1302,7 @@ CornerPlacement place_corner(Extraction& ex, uint32_t f, double c, Vec3 a3, Vec3
       Vec2 d{-(hyy * g0.x - hxy * g0.y) / det, -(-hyx * g0.x + hxx * g0.y) / det};
       y = y + d;
       if (!inside_triangle_2d(y, t0, t1, t2, -1e-12) || norm(y - x) > 0.5 * scale) break;
-      if (norm(d) <= 1e-13 * scale) {
+      if (norm(d) <= 1e-10 * scale) {
         ok = true;
         break;
       }
@@ -1309,6 +1312,7 @@ CornerPlacement place_corner(Extraction& ex, uint32_t f, double c, Vec3 a3, Vec3
     if (ok && std::abs(sy) <= 100 * tol) {
       x = y;
       converged = true;
+      critical = true;
     }
   }
   // An estimate whose branch points did not close in is not trusted: near a
@@ -1324,7 +1328,20 @@ CornerPlacement place_corner(Extraction& ex, uint32_t f, double c, Vec3 a3, Vec3
   // Tangents are the normals rotated by the same quarter turn, so the angle
   // between normals is the angle between tangents.
   double dn = dot(na_far, nb_far) / (norm(na_far) * norm(nb_far));
-  out.singular = dn < cos_limit;
+  out.singular = critical || dn < cos_limit;
+  // Branch points are kept only where refinement pinned them down: near a
+  // vanishing gradient a small |f - c| leaves them far from the curve.
+  auto pinned = [&](std::vector<Vec3>& pts) {
+    std::vector<Vec3> kept;
+    for (Vec3 q : pts) {
+      double sq;
+      Vec2 gq = normal2(q, sq);
+      if (std::abs(sq) <= 1e-9 * scale * norm(gq)) kept.push_back(q);
+    }
+    pts.swap(kept);
+  };
+  pinned(out.branch_a);
+  pinned(out.branch_b);
   return out;
 }
 

@@ -223,9 +223,8 @@ TEST(Isolines, HeartCornersLandOnTheAnalyticPoints) {
     return best;
   };
   EXPECT_LT(nearest({0, 1, 0}), 1e-6);
-  // Known limitation: at the lower tip f vanishes to third order, so
-  // refinement cannot resolve positions below ~1e-3 there yet (issue 2).
-  EXPECT_LT(nearest({0, -1, 0}), 1e-3);
+  EXPECT_LT(nearest({0, -1, 0}), 1e-6);
+  EXPECT_GE(res.stats.singular_points, 2u);
 }
 
 TEST(Isolines, SeveralIsovaluesShareOneSampling) {
