@@ -998,9 +998,28 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
     return p;
   };
   const Vec2 t0 = fr.to2d(fr.corners[0]), t1 = fr.to2d(fr.corners[1]), t2 = fr.to2d(fr.corners[2]);
+  // Power vertices crowd near the boundary sites; points closer together
+  // than a fraction of the face add refinement work but no accuracy, so they
+  // are thinned (the tolerance mode adds points where the curve needs them).
+  const double min_spacing = ex.opts.min_point_spacing *
+                             std::max({norm(t1 - t0), norm(t2 - t1), norm(t0 - t2)});
   auto add_interior = [&](CurvePiece& p, const std::vector<Vec2>& pts) {
-    for (Vec2 q : pts)
-      if (inside_triangle_2d(q, t0, t1, t2, 1e-9)) p.interior.push_back(fr.to3d(q));
+    bool have_last = false;
+    Vec2 last{};
+    if (p.begin != kNone) {
+      last = fr.to2d(cr.crossings[p.begin].position);
+      have_last = true;
+    }
+    for (Vec2 q : pts) {
+      if (!inside_triangle_2d(q, t0, t1, t2, 1e-9)) continue;
+      if (have_last && norm(q - last) < min_spacing) continue;
+      p.interior.push_back(fr.to3d(q));
+      last = q;
+      have_last = true;
+    }
+    if (p.end != kNone && !p.interior.empty() &&
+        norm(fr.to2d(p.interior.back()) - fr.to2d(cr.crossings[p.end].position)) < min_spacing)
+      p.interior.pop_back();
   };
 
   bool ok = pc.ok;

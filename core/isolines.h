@@ -20,6 +20,22 @@
 //  6. Pieces join across faces by crossing index into polylines, oriented
 //     with f > c on the left seen from the face normal.
 //
+// Pieces the Steiner samples cannot see (find_hidden_components):
+//  - A curve that leaves and re-enters an edge between two samples: where f
+//    along the edge turns between two samples (its slope changes sign), the
+//    turning point of the cubic Hermite interpolant is sampled and kept if it
+//    lies across an isovalue. Found whenever the dip reaches across c at the
+//    interpolant's turning point; a dip missed there is not reported.
+//  - A loop inside one face: faces whose boundary has one sign are searched
+//    when some corner comes within hidden_search_reach * edge * |grad f| of c
+//    (a Lipschitz prefilter; 0 searches every face). The search uses the
+//    field's interval bound (Field::range) over the face's box, subdivided
+//    hidden_search_depth times, sampling the centroid of every part it cannot
+//    rule out. With a bounded field and reach 0 this is guaranteed: a loop is
+//    found, or its face is ruled out, or the part that may hold it is counted
+//    in stats.unresolved_regions. Fields without bounds are only sampled at
+//    centroids, and every undecided part counts as unresolved.
+//
 // Degenerate cases:
 //  - Zero-area faces (repeated or collinear corners) are skipped and counted.
 //  - A vertex exactly at c is one crossing shared by all its faces.
@@ -77,6 +93,8 @@ struct IsolineOptions {
                                     ///< interval bound alone decides).
   int plm_subdivisions = 1;         ///< PLM: each edge split into this many segments (K >= 1);
                                     ///< K = 1 is plain linear interpolation on the mesh.
+  double min_point_spacing = 0.05;  ///< Power-diagram vertices closer than this fraction of
+                                    ///< their face's longest edge are thinned out (0 = keep all).
   int error_samples_per_segment = 8;  ///< Points per output segment for E_avg / E_max.
   unsigned threads = 0;             ///< 0 = all threads of the pool; 1 = run inline.
   ThreadPool* pool = nullptr;       ///< nullptr = the process-wide default pool.

@@ -84,6 +84,11 @@ constexpr const char* kExtractHelp =
     "  --plm-subdivisions K   plm: K (default 1: linear interpolation on the mesh).\n"
     "  --tolerance T          Add points until no segment is farther than T from the\n"
     "                         isoline (model units; default 0 = off).\n"
+    "  --hidden-search M      power: look for isoline loops inside faces and curves\n"
+    "                         dipping across an edge between samples. auto (default)\n"
+    "                         searches faces whose corner values come within reach\n"
+    "                         of C; full searches every face with interval bounds;\n"
+    "                         off skips the search.\n"
     "  --threads T            Threads to use (default 0 = all). The output does not\n"
     "                         depend on it.\n"
     "  --normalize            Map the mesh uniformly into [-1,1]^3 first (centred, longest\n"
@@ -105,6 +110,10 @@ struct JobSpec {
   int samples = IsolineOptions{}.samples;
   int plm_subdivisions = IsolineOptions{}.plm_subdivisions;
   double tolerance = 0;
+  // Search for loops hidden inside faces: the default prefilters faces by a
+  // Lipschitz estimate; "full" gives every face to the interval search.
+  bool hidden_search = IsolineOptions{}.find_hidden_components;
+  double hidden_search_reach = IsolineOptions{}.hidden_search_reach;
   unsigned threads = 0;
   bool normalize = false;
   std::string out_path;
@@ -192,6 +201,19 @@ const std::vector<FlagDef>& extract_flags() {
        [](JobSpec& s, std::string_view v) {
          s.tolerance = parse_finite_double("--tolerance", v);
          if (s.tolerance < 0) throw UsageError("--tolerance: must be >= 0");
+       }},
+      {"--hidden-search", true,
+       [](JobSpec& s, std::string_view v) {
+         if (v == "auto") {
+           s.hidden_search = true;
+         } else if (v == "full") {
+           s.hidden_search = true;
+           s.hidden_search_reach = 0;
+         } else if (v == "off") {
+           s.hidden_search = false;
+         } else {
+           throw UsageError("--hidden-search: " + in_quotes(v) + " is not one of auto, full, off");
+         }
        }},
       {"--threads", true,
        [](JobSpec& s, std::string_view v) {
@@ -315,6 +337,8 @@ JobOutcome run_local(const JobSpec& spec) {
   opts.samples = spec.samples;
   opts.plm_subdivisions = spec.plm_subdivisions;
   opts.tolerance = spec.tolerance;
+  opts.find_hidden_components = spec.hidden_search;
+  opts.hidden_search_reach = spec.hidden_search_reach;
   opts.threads = spec.threads;
 
   JobOutcome out;
