@@ -24,3 +24,19 @@ add_library(isoslice_core STATIC
   polyline_io.cpp
 )
 target_link_libraries(isoslice_core PUBLIC isoslice_base PRIVATE CGAL::CGAL isoslice_warnings)
+
+# isoslice_fields: fields with no closed form (sampled data, distances,
+# geodesics; core/fields/<kind>.h each). Every .cpp in fields/ except the
+# expression language belongs here, so adding a field kind needs no edit.
+file(GLOB ISOSLICE_FIELD_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fields/*.cpp)
+list(FILTER ISOSLICE_FIELD_SOURCES EXCLUDE REGEX "/fields/(expression|builtins)\\.cpp$")
+if(ISOSLICE_FIELD_SOURCES)
+  add_library(isoslice_fields STATIC ${ISOSLICE_FIELD_SOURCES})
+else()
+  add_library(isoslice_fields INTERFACE)
+endif()
+if(ISOSLICE_FIELD_SOURCES)
+  target_link_libraries(isoslice_fields PUBLIC isoslice_core PRIVATE CGAL::CGAL isoslice_warnings)
+else()
+  target_link_libraries(isoslice_fields INTERFACE isoslice_core)
+endif()

@@ -19,6 +19,12 @@ if(ISOSLICE_BUILD_TESTS)
   isoslice_test(isolines_test isoslice_core)
   isoslice_test(plm_test isoslice_core)
   isoslice_test(polyline_io_test isoslice_core)
+  # One test per field kind: tests/fields_<kind>_test.cpp.
+  file(GLOB field_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fields_*_test.cpp)
+  foreach(test_source ${field_tests})
+    get_filename_component(test_name ${test_source} NAME_WE)
+    isoslice_test(${test_name} isoslice_fields)
+  endforeach()
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh)
     add_test(NAME cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh
              ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${CMAKE_CURRENT_SOURCE_DIR}/data)
