@@ -35,8 +35,11 @@ if(ISOSLICE_FIELD_SOURCES)
 else()
   add_library(isoslice_fields INTERFACE)
 endif()
+# The heat method of the geodesic field solves its linear systems with Eigen.
+include(CGAL_Eigen3_support)
 if(ISOSLICE_FIELD_SOURCES)
-  target_link_libraries(isoslice_fields PUBLIC isoslice_core PRIVATE CGAL::CGAL isoslice_warnings)
+  target_link_libraries(isoslice_fields PUBLIC isoslice_core
+                        PRIVATE CGAL::CGAL CGAL::Eigen3_support isoslice_warnings)
 else()
   target_link_libraries(isoslice_fields INTERFACE isoslice_core)
 endif()
