@@ -36,6 +36,7 @@ else()
   add_library(isoslice_fields INTERFACE)
 endif()
 # The heat method of the geodesic field solves its linear systems with Eigen.
+find_package(Eigen3 3.1.0 REQUIRED)
 include(CGAL_Eigen3_support)
 if(ISOSLICE_FIELD_SOURCES)
   target_link_libraries(isoslice_fields PUBLIC isoslice_core
