@@ -935,9 +935,21 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   // that same-sign regions connect along its chords is tested by sampling f;
   // every contradicting sample becomes an interior site.
   const bool ambiguous = w.events.size() >= 4;
+  // With one piece the pairing is fixed, and every other boundary site away
+  // from the crossings only adds diagram vertices that thinning would drop:
+  // leave those out (the two sites around each crossing always stay, so
+  // every crossing keeps a hull edge of its own).
+  std::vector<uint8_t> keep(sites.size(), 1);
+  if (w.events.size() == 2 && hidden.empty() && ex.opts.site_stride > 1) {
+    for (uint32_t i = 0; i < m; ++i) keep[i] = i % ex.opts.site_stride == 0;
+    for (const Event& e : w.events) keep[e.gap] = keep[(e.gap + 1) % m] = 1;
+  }
   double weight_scale = 1.0;
   auto build = [&]() {
-    std::vector<PowerSite> scaled = sites;
+    std::vector<PowerSite> scaled;
+    scaled.reserve(sites.size());
+    for (size_t i = 0; i < sites.size(); ++i)
+      if (i >= keep.size() || keep[i]) scaled.push_back(sites[i]);
     for (PowerSite& st : scaled) st.weight *= weight_scale;
     PowerChains res = power_bisector_chains(scaled);
     while (ambiguous && (res.hidden_sites > 0 || !res.ok) && weight_scale > 0) {
@@ -1761,6 +1773,8 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   st.vertices = ex.nv;
   st.edges = ex.et.edges.size();
   st.degenerate_faces = ex.et.num_degenerate;
+  st.seconds.topology = seconds_since(t0);
+  t0 = Clock::now();
   ex.report(IsolinePhase::sampling, 0, 1);
   // NaN samples disable their edges and faces.
   std::vector<uint8_t> edge_nan, face_nan(mesh.num_faces(), 0);

@@ -93,6 +93,8 @@ struct IsolineOptions {
                                     ///< interval bound alone decides).
   int plm_subdivisions = 1;         ///< PLM: each edge split into this many segments (K >= 1);
                                     ///< K = 1 is plain linear interpolation on the mesh.
+  int site_stride = 2;              ///< In faces with one curve piece, keep every n-th boundary
+                                    ///< site besides those next to the crossings (1 = all).
   double min_point_spacing = 0.05;  ///< Power-diagram vertices closer than this fraction of
                                     ///< their face's longest edge are thinned out (0 = keep all).
   int error_samples_per_segment = 8;  ///< Points per output segment for E_avg / E_max.
@@ -157,8 +159,10 @@ struct IsolineStats {
   double e_avg = 0, e_max = 0;   ///< |f - c| over points along the output segments (paper 4.1).
   double distance_bound = 0;     ///< Estimated max distance of a segment from the isoline
                                  ///< (first order: |f - c| / |grad_t f| along segments).
+  /// In-process compute time per phase. topology: validation and the edge
+  /// table (a property of the mesh alone); total includes every phase.
   struct Seconds {
-    double sampling = 0, crossings = 0, power_diagram = 0, refinement = 0, chaining = 0,
+    double topology = 0, sampling = 0, crossings = 0, power_diagram = 0, refinement = 0, chaining = 0,
            total = 0;
   } seconds;
 };

@@ -458,6 +458,7 @@ std::string stats_json(const IsolineResult& r, const StatsInfo& info) {
   w.key("threads").value(st.threads);
 
   w.key("seconds").begin_object();
+  w.key("topology").value(st.seconds.topology);
   w.key("sampling").value(st.seconds.sampling);
   w.key("crossings").value(st.seconds.crossings);
   w.key("power_diagram").value(st.seconds.power_diagram);

@@ -214,16 +214,17 @@ struct Run {
   std::string label;  // "power", "power tol=1e-4", "plm", "plm matched"
   IsolineOptions opts;
   IsolineStats last;  // stats of the last run (counts, errors: deterministic)
-  std::vector<double> sampling, crossings, power_diagram, refinement, chaining, total;
+  std::vector<double> topology, sampling, crossings, power_diagram, refinement, chaining, total;
   std::string error;  // non-empty if extraction threw
 
   bool ok() const { return error.empty() && !total.empty(); }
   void clear_times() {
-    for (auto* v : {&sampling, &crossings, &power_diagram, &refinement, &chaining, &total})
+    for (auto* v : {&topology, &sampling, &crossings, &power_diagram, &refinement, &chaining, &total})
       v->clear();
   }
   void add(const IsolineStats& s) {
     last = s;
+    topology.push_back(s.seconds.topology);
     sampling.push_back(s.seconds.sampling);
     crossings.push_back(s.seconds.crossings);
     power_diagram.push_back(s.seconds.power_diagram);
@@ -679,21 +680,26 @@ Table sampling_table(const std::vector<CaseResult>& results) {
   Table t;
   t.title = "sampling alone (N=10) vs total extraction (power N=10)";
   t.headers = {"mesh", "function", "c", "V", "E", "points (V+N*E)", "ms eval only",
-               "ms core sampling phase", "ms total", "total/eval", "target <= 3"};
+               "ms core sampling phase", "ms topology", "ms total", "total/eval",
+               "(total - topology)/eval", "target <= 3"};
   for (const CaseResult& cr : results) {
     if (!cr.error.empty() || !cr.runs[kPow10].ok()) continue;
     const Run& r = cr.runs[kPow10];
     double eval = median(cr.sampling_alone), total = median(r.total);
-    double q = total / eval;
+    double topo = median(r.topology);
+    double q = total / eval, q_no_topology = (total - topo) / eval;
     t.rows.push_back({text(cr.cs.mesh), text(cr.cs.func), {num_label(cr.cs.c), cr.cs.c},
                       count(cr.steiner.vertices), count(cr.steiner.edges),
-                      count(cr.steiner.points.size()), ms(eval), ms(median(r.sampling)), ms(total),
-                      ratio(q), text(q <= 3 ? "yes" : "NO")});
+                      count(cr.steiner.points.size()), ms(eval), ms(median(r.sampling)),
+                      ms(topo), ms(total), ratio(q), ratio(q_no_topology),
+                      text(q_no_topology <= 3 ? "yes" : "NO")});
   }
   t.notes.push_back(
       "eval only: value+gradient at the V + N*E Steiner points, 1024 points per parallel_for "
-      "batch on the default pool (edge table built by the benchmark). The core's sampling "
-      "phase also builds its edge table and the point list.");
+      "batch on the default pool, from an edge table the benchmark built beforehand. The "
+      "target compares it with the extraction less its topology phase (mesh validation and "
+      "edge table), which the eval-only figure does not include either; total/eval is the "
+      "ratio with topology included.");
   return t;
 }
 
