@@ -479,6 +479,9 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
       uint32_t edge;
       int after;  // insert after interior index `after` (-1: after v0)
       double t;
+      // Bracket of the turning point: parameters, values and slopes (per unit t).
+      double ta, tb, fa, fb, da, db;
+      bool done = false;
     };
     std::vector<Candidate> cands;
     for (uint32_t e = 0; e < ne; ++e) {
@@ -491,8 +494,7 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
       for (int k = 0; k <= n; ++k) {
         uint32_t ia = id_at(k), ib = id_at(k + 1);
         double fa = ex.value[ia], fb = ex.value[ib];
-        double h = t_at(k + 1) - t_at(k);
-        double da = dot(ex.grad[ia], dir) * h, db = dot(ex.grad[ib], dir) * h;
+        double da = dot(ex.grad[ia], dir), db = dot(ex.grad[ib], dir);
         if (!(std::isfinite(fa) && std::isfinite(fb) && std::isfinite(da) && std::isfinite(db)))
           continue;
         if (!(da * db < 0)) continue;
@@ -503,39 +505,72 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
           if (sa == sb && sa != 0 && ((sa > 0) == (da < 0))) relevant = true;
         }
         if (!relevant) continue;
-        double turn;
-        double u = hermite_turning_point(fa, fb, da, db, turn);
-        cands.push_back({e, k - 1, t_at(k) + u * h});
+        cands.push_back({e, k - 1, 0.0, t_at(k), t_at(k + 1), fa, fb, da, db});
       }
     }
     if (cands.empty()) break;
-    std::vector<Vec3> pts(cands.size());
-    std::vector<uint32_t> faces(cands.size());
-    for (size_t i = 0; i < cands.size(); ++i) {
-      pts[i] = ex.edge_point(cands[i].edge, cands[i].t);
-      faces[i] = ex.et.edge_faces[ex.et.edge_face_offsets[cands[i].edge]];
-    }
+    // Zoom in on each turning point: the Hermite estimate of the bracket,
+    // safeguarded by bisection, narrowed by the sign of the slope there,
+    // until a sample lies across an isovalue or the bracket closes. A thin
+    // dip (the tip of a cusp grazing an edge) needs several steps.
     std::vector<double> vals(cands.size());
     std::vector<Vec3> grads(cands.size());
-    ex.evaluate(pts, faces, vals, grads);
-    // Keep those that change sign for some isovalue, then rebuild the CSR.
+    std::vector<uint32_t> active(cands.size());
+    std::iota(active.begin(), active.end(), 0u);
+    std::vector<Vec3> pts;
+    std::vector<uint32_t> faces;
+    std::vector<double> v1;
+    std::vector<Vec3> g1;
+    for (int it = 0; it < 40 && !active.empty(); ++it) {
+      pts.resize(active.size());
+      faces.resize(active.size());
+      for (size_t q = 0; q < active.size(); ++q) {
+        Candidate& cd = cands[active[q]];
+        const double h = cd.tb - cd.ta;
+        double turn;
+        double u = hermite_turning_point(cd.fa, cd.fb, cd.da * h, cd.db * h, turn);
+        if (it % 3 == 2 || !(u > 0.02 && u < 0.98)) u = 0.5;  // guarantee progress
+        cd.t = cd.ta + u * h;
+        pts[q] = ex.edge_point(cd.edge, cd.t);
+        faces[q] = ex.et.edge_faces[ex.et.edge_face_offsets[cd.edge]];
+      }
+      v1.resize(active.size());
+      g1.resize(active.size());
+      ex.evaluate(pts, faces, v1, g1);
+      std::vector<uint32_t> next;
+      for (size_t q = 0; q < active.size(); ++q) {
+        const uint32_t i = active[q];
+        Candidate& cd = cands[i];
+        vals[i] = v1[q];
+        grads[i] = g1[q];
+        if (!std::isfinite(v1[q])) continue;
+        bool crossed = false;
+        for (double c : isovalues)
+          if (sign_of(cd.fa - c, 0) != 0 && sign_of(v1[q] - c, 0) != sign_of(cd.fa - c, 0) &&
+              sign_of(cd.fb - c, 0) == sign_of(cd.fa - c, 0))
+            crossed = true;
+        if (crossed) {
+          cd.done = true;
+          continue;
+        }
+        const Edge& ed = ex.et.edges[cd.edge];
+        double d = dot(g1[q], ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0));
+        if (!std::isfinite(d)) continue;
+        if ((d < 0) == (cd.da < 0)) cd.ta = cd.t, cd.fa = v1[q], cd.da = d;
+        else cd.tb = cd.t, cd.fb = v1[q], cd.db = d;
+        if (cd.tb - cd.ta > 1e-13) next.push_back(i);
+      }
+      active.swap(next);
+    }
+    // Keep the samples that lie across an isovalue, then rebuild the CSR.
     std::vector<uint32_t> count(ne, 0);
     std::vector<uint8_t> keep(cands.size(), 0);
-    for (size_t i = 0; i < cands.size(); ++i) {
-      const Candidate& cd = cands[i];
-      const Edge& ed = ex.et.edges[cd.edge];
-      const int n = ex.edge_sample_count(cd.edge);
-      uint32_t ia = cd.after < 0 ? ed.v0 : ex.edge_sample(cd.edge, cd.after);
-      uint32_t ib = cd.after + 1 >= n ? ed.v1 : ex.edge_sample(cd.edge, cd.after + 1);
-      for (double c : isovalues) {
-        int sa = sign_of(ex.value[ia] - c, 0), sm = sign_of(vals[i] - c, 0);
-        if (std::isfinite(vals[i]) && sa != 0 && sm != sa && sign_of(ex.value[ib] - c, 0) == sa)
-          keep[i] = 1;
-      }
-      count[cd.edge] += keep[i];
-    }
     size_t added = 0;
-    for (uint8_t k : keep) added += k;
+    for (size_t i = 0; i < cands.size(); ++i) {
+      keep[i] = cands[i].done;
+      count[cands[i].edge] += keep[i];
+      added += keep[i];
+    }
     if (added == 0) break;
     added_total += added;
     std::vector<uint32_t> new_offset(ne + 1, 0);
