@@ -13,12 +13,17 @@
 // up to order 2. A node whose centre is farther than beta * r from the query
 // is taken from its Taylor expansion (dipole, first and second order terms);
 // nearer nodes are opened, and leaves near the query are summed exactly
-// (van Oosterom-Strackee solid angle). The error of a node's expansion
-// falls as (1/beta)^(order+1); with the defaults (beta = 2, order 2) the
-// absolute winding-number error measured on real meshes is below 1e-3
-// (see tests/fields_mesh_distance_test.cpp), far from the 0.5 threshold
-// except right at the virtual surface that closes a hole, where the sign is
-// ambiguous anyway. beta = infinity gives the exact O(F) sum.
+// (van Oosterom-Strackee solid angle). A node's truncation error falls as
+// (r/d)^(order+1) relative to its dipole term. Measured maximum absolute
+// winding-number errors (300 points around a unit-size mesh; see
+// tests/fields_mesh_distance_test.cpp): order 2 gives 4e-3 at beta = 2 (the
+// default), 6e-4 at beta = 3, 2e-4 at beta = 4, 1e-5 at beta = 8; orders 0
+// and 1 give about 4e-2 and 6e-2 at beta = 2. The sign only needs w on the
+// right side of 0.5: far from it (w is 0 or 1 up to that error) except near
+// the virtual surface that closes a hole, where the inside is ambiguous
+// anyway. Cost: the AABB closest-point query dominates; the winding number
+// adds roughly 20% at beta = 2 and 50% at beta = 3 (timings in the test).
+// beta = infinity gives the exact O(F) sum.
 #pragma once
 
 #include <cstddef>
