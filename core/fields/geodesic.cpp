@@ -20,6 +20,7 @@
 #include <unordered_map>
 
 #include "core/errors.h"
+#include "core/fields/vertex_values.h"
 
 namespace isoslice {
 namespace {
@@ -139,6 +140,7 @@ struct GeodesicDistanceField::Impl {
   std::vector<uint32_t> from_sm;      // Surface_mesh vertex -> mesh vertex
   std::vector<uint8_t> shift;         // CGAL corner j of face f = mesh corner (j + shift[f]) % 3
   std::unique_ptr<ShortestPath> sp;   // exact method
+  std::unique_ptr<VertexValuesField> heat_cubic;  // heat method, cubic interpolation
   std::vector<double> vdist;          // per mesh vertex
   std::vector<Vec3> source_points;    // 3D
   double max_edge = 0;
@@ -238,10 +240,12 @@ void GeodesicDistanceField::Impl::check_and_build_mesh(const TriangleMesh& in) {
   }
   // Non-manifold vertices: the faces around each vertex must form one fan.
   for (uint32_t s = 0; s < from_sm.size(); ++s) {
-    uint32_t around = 0;
+    // Surface_mesh links the fans of a pinched vertex into one cycle through
+    // border gaps: a manifold vertex has at most one gap.
+    uint32_t around = 0, gaps = 0;
     for (FD fd : CGAL::faces_around_target(sm.halfedge(VD(s)), sm))
-      if (fd != SMesh::null_face()) ++around;
-    if (around != face_count[from_sm[s]])
+      (fd != SMesh::null_face() ? around : gaps) += 1;
+    if (around != face_count[from_sm[s]] || gaps > 1)
       throw InvalidInput("geodesic: vertex " + std::to_string(from_sm[s]) +
                          " is non-manifold (its " + std::to_string(face_count[from_sm[s]]) +
                          " faces form more than one fan); split non-manifold vertices first");
@@ -339,6 +343,13 @@ void GeodesicDistanceField::Impl::build_heat() {
     vdist[from_sm[s]] = std::max(0.0, d);
   }
   sm.remove_property_map(dmap);
+  if (opts.heat_interpolation == GeodesicOptions::Interpolation::cubic) {
+    VertexValuesOptions vo;
+    vo.interpolation = VertexValuesOptions::Interpolation::cubic;
+    vo.gradient_fit = VertexValuesOptions::GradientFit::surface_quadratic;
+    vo.name = "heat geodesic distance";
+    heat_cubic = std::make_unique<VertexValuesField>(mesh, vdist, std::vector<Vec3>{}, vo);
+  }
 }
 
 // Lays out the face across edge (u, w) of lay, replacing lay. False if there
@@ -430,6 +441,12 @@ Vec3 GeodesicDistanceField::Impl::exact_gradient(uint32_t f, Vec3 bary,
     const PathEvent& e = ev[i];
     if (e.type == PathEvent::Type::edge) {
       const uint32_t u = uint32_t(sm.source(e.h)), w = uint32_t(sm.target(e.h));
+      // The query's own edge: the path crosses it at the query point itself,
+      // and both faces of the edge are already valid layouts.
+      if (may_switch && lay.face == f) {
+        const uint32_t qa = lay.vid[(zero_corner + 1) % 3], qb = lay.vid[(zero_corner + 2) % 3];
+        if ((u == qa && w == qb) || (u == qb && w == qa)) continue;
+      }
       if (lay.index_of(u) < 0 || lay.index_of(w) < 0) {
         if (!switch_face() || lay.index_of(u) < 0 || lay.index_of(w) < 0)
           return fallback_gradient(on_face, ev);
@@ -498,6 +515,22 @@ void GeodesicDistanceField::Impl::evaluate_heat(std::span<const Vec3> points,
                                                 std::span<const uint32_t> faces,
                                                 std::span<double> values,
                                                 std::span<Vec3> gradients) const {
+  if (heat_cubic) {
+    // Out-of-range face ids give NaN, as with the other methods.
+    bool bad = false;
+    for (uint32_t f : faces) bad |= f != kNoFace && f >= mesh.num_faces();
+    if (!bad) return heat_cubic->evaluate(points, faces, values, gradients);
+    std::vector<uint32_t> ok(faces.begin(), faces.end());
+    for (uint32_t& f : ok)
+      if (f >= mesh.num_faces()) f = kNoFace;
+    heat_cubic->evaluate(points, ok, values, gradients);
+    for (size_t i = 0; i < faces.size(); ++i)
+      if (faces[i] != kNoFace && faces[i] >= mesh.num_faces()) {
+        values[i] = std::numeric_limits<double>::quiet_NaN();
+        gradients[i] = {};
+      }
+    return;
+  }
   for (size_t i = 0; i < points.size(); ++i) {
     const uint32_t f = faces.empty() ? kNoFace : faces[i];
     if (f >= mesh.num_faces()) {
@@ -572,6 +605,7 @@ std::optional<Interval> GeodesicDistanceField::range(const Box3& box) const {
     lo = std::min(lo, norm(s - q));
   }
   const double hi = m.max_vertex_distance + m.max_edge;
+  if (m.heat_cubic) return m.heat_cubic->range(box);
   if (m.opts.method == GeodesicOptions::Method::heat) {
     // Heat distances are approximate and not bounded below by the straight
     // line; the linear interpolant stays within the vertex values.
@@ -587,7 +621,10 @@ std::optional<Interval> GeodesicDistanceField::range(const Box3& box) const {
 std::string GeodesicDistanceField::description() const {
   const Impl& m = *impl_;
   return std::string("geodesic distance (") +
-         (m.opts.method == GeodesicOptions::Method::exact ? "exact" : "heat") + ") from " +
+         (m.opts.method == GeodesicOptions::Method::exact
+              ? "exact"
+              : (m.heat_cubic ? "heat, cubic" : "heat, linear")) +
+         ") from " +
          std::to_string(m.sources.size()) + (m.sources.size() == 1 ? " source" : " sources");
 }
 
