@@ -876,15 +876,18 @@ struct HiddenSite {
 // points of the opposite sign: a sub-triangle is ruled out when interval
 // arithmetic over its bounding box excludes c, otherwise its centroid is
 // sampled and, if that does not settle it, it is split in four, down to
-// `depth` levels. Sub-triangles left undecided are counted in `unresolved`.
+// `depth` levels. `undecided` is set when some part could not be decided
+// (depth exhausted, or a bound that does not tighten).
 void search_hidden_loop(const Extraction& ex, uint32_t f, double c, int boundary_sign, Vec3 a,
-                        Vec3 b, Vec3 d, int depth, std::vector<HiddenSite>& found,
-                        size_t& unresolved) {
-  if (found.size() >= 8) return;
+                        Vec3 b, Vec3 d, int depth, double parent_width,
+                        std::vector<HiddenSite>& found, bool& undecided) {
+  if (found.size() >= 8 || undecided) return;
   Box3 box{{std::min({a.x, b.x, d.x}), std::min({a.y, b.y, d.y}), std::min({a.z, b.z, d.z})},
            {std::max({a.x, b.x, d.x}), std::max({a.y, b.y, d.y}), std::max({a.z, b.z, d.z})}};
   std::optional<Interval> range = ex.field.range(box);
-  if (range && !range->contains(c)) return;
+  if (range && !(std::isfinite(range->lo) && std::isfinite(range->hi))) range.reset();
+  if (!range) return;  // no bound: nothing to search with (see the header)
+  if (!range->contains(c)) return;
   Vec3 centroid = (1.0 / 3.0) * (a + b + d);
   double v;
   Vec3 g;
@@ -895,15 +898,17 @@ void search_hidden_loop(const Extraction& ex, uint32_t f, double c, int boundary
     found.push_back({centroid, v - c, g});
     return;
   }
-  if (depth == 0 || !range) {
-    ++unresolved;
+  // A bound that does not tighten on a part half the size cannot decide.
+  const double width = range->hi - range->lo;
+  if (depth == 0 || width > 0.75 * parent_width) {
+    undecided = true;
     return;
   }
   Vec3 ab = 0.5 * (a + b), bd = 0.5 * (b + d), da = 0.5 * (d + a);
-  search_hidden_loop(ex, f, c, boundary_sign, a, ab, da, depth - 1, found, unresolved);
-  search_hidden_loop(ex, f, c, boundary_sign, ab, b, bd, depth - 1, found, unresolved);
-  search_hidden_loop(ex, f, c, boundary_sign, da, bd, d, depth - 1, found, unresolved);
-  search_hidden_loop(ex, f, c, boundary_sign, ab, bd, da, depth - 1, found, unresolved);
+  search_hidden_loop(ex, f, c, boundary_sign, a, ab, da, depth - 1, width, found, undecided);
+  search_hidden_loop(ex, f, c, boundary_sign, ab, b, bd, depth - 1, width, found, undecided);
+  search_hidden_loop(ex, f, c, boundary_sign, da, bd, d, depth - 1, width, found, undecided);
+  search_hidden_loop(ex, f, c, boundary_sign, ab, bd, da, depth - 1, width, found, undecided);
 }
 
 void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c, uint32_t iso,
@@ -1908,7 +1913,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
       }
     }
     std::vector<std::vector<HiddenSite>> probe_sites(probe.size());
-    std::vector<size_t> probe_unresolved(probe.size(), 0);
+    std::vector<uint8_t> probe_unresolved(probe.size(), 0);
     parallel_for(
         probe.size(),
         [&](size_t b, size_t e) {
@@ -1920,8 +1925,10 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
             for (int k = 0; k < 3 && boundary_sign == 0; ++k)
               boundary_sign = sign_of(ex.value[mesh.corner(f, k)] - c, ztol);
             if (boundary_sign == 0) continue;
+            bool undecided = false;
             search_hidden_loop(ex, f, c, boundary_sign, corner[0], corner[1], corner[2],
-                               opts.hidden_search_depth, probe_sites[i], probe_unresolved[i]);
+                               opts.hidden_search_depth, INFINITY, probe_sites[i], undecided);
+            probe_unresolved[i] = undecided && probe_sites[i].empty();
           }
         },
         ParallelOptions{opts.pool, opts.threads, 16, opts.cancel});
@@ -1938,7 +1945,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
         }
         if (kind[f] == 2) ++st.faces_at_isovalue;
       }
-      for (size_t u : probe_unresolved) st.unresolved_regions += u;
+      for (uint8_t u : probe_unresolved) st.unresolved_regions += u;
     }
     std::vector<FaceResult> face_results(cand.size());
     ex.report(IsolinePhase::power_diagram, 0, cand.size());

@@ -32,9 +32,10 @@
 //    field's interval bound (Field::range) over the face's box, subdivided
 //    hidden_search_depth times, sampling the centroid of every part it cannot
 //    rule out. With a bounded field and reach 0 this is guaranteed: a loop is
-//    found, or its face is ruled out, or the part that may hold it is counted
-//    in stats.unresolved_regions. Fields without bounds are only sampled at
-//    centroids, and every undecided part counts as unresolved.
+//    found, or its face is ruled out, or the face is counted in
+//    stats.unresolved_regions (also when the bound does not tighten as the
+//    parts shrink). Fields without bounds (geodesics) are not
+//    searched for such loops.
 //
 // Degenerate cases:
 //  - Zero-area faces (repeated or collinear corners) are skipped and counted.
@@ -152,7 +153,7 @@ struct IsolineStats {
   size_t polylines = 0, closed_polylines = 0, points = 0;
   size_t singular_points = 0;    ///< Corners and cusps placed by Eq. 7.
   size_t hidden_components = 0;  ///< Pieces found only by the hidden-component search.
-  size_t unresolved_regions = 0; ///< Regions the search could neither rule out nor resolve.
+  size_t unresolved_regions = 0; ///< Faces the loop search could neither rule out nor resolve.
   size_t unconverged_points = 0; ///< Refined points that missed refine_tolerance.
   size_t field_evaluations = 0;
   unsigned threads = 1;
