@@ -34,7 +34,7 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // Small dense least squares: symmetric eigen decomposition (cyclic Jacobi)
 // for the pseudo-inverse of a k x k normal matrix, k <= 6.
 
-constexpr int kMaxUnknowns = 6;
+constexpr int kMaxUnknowns = 9;
 using Mat = std::array<std::array<double, kMaxUnknowns>, kMaxUnknowns>;
 
 // Eigen decomposition of the symmetric k x k matrix a (destroyed): eigenvalues
@@ -171,8 +171,10 @@ Vec3 ambient_linear_fit(const TriangleMesh& mesh, std::span<const double> values
   return (1 / h) * Vec3{x[0], x[1], x[2]};
 }
 
-Vec3 surface_quadratic_fit(const TriangleMesh& mesh, std::span<const double> values, size_t v,
-                           std::span<const uint32_t> points, double h, Vec3 normal) {
+// Polynomial fit in the tangent plane: cubic if the neighbourhood supports
+// it, else quadratic, else linear (minimum norm).
+Vec3 surface_polynomial_fit(const TriangleMesh& mesh, std::span<const double> values, size_t v,
+                            std::span<const uint32_t> points, double h, Vec3 normal) {
   const Vec3 n = (1 / norm(normal)) * normal;
   // Tangent frame: t1 along the axis least aligned with n.
   Vec3 axis = std::abs(n.x) <= std::abs(n.y) && std::abs(n.x) <= std::abs(n.z) ? Vec3{1, 0, 0}
@@ -182,19 +184,34 @@ Vec3 surface_quadratic_fit(const TriangleMesh& mesh, std::span<const double> val
   t1 = (1 / norm(t1)) * t1;
   const Vec3 t2 = cross(n, t1);
   const Vec3 p = mesh.vertex(v);
-  LeastSquares quad(5), lin(2);
+  LeastSquares cubic(9), quad(5), lin(2);
+  size_t used = 0;
   for (uint32_t j : points) {
     const Vec3 d = (1 / h) * (mesh.vertex(j) - p);
     const double u = dot(d, t1), w = dot(d, t2), r2 = u * u + w * w;
     if (!(r2 > 1e-24)) continue;
-    const double df = values[j] - values[v], weight = 1 / r2;
-    const double qrow[5] = {u, w, 0.5 * u * u, u * w, 0.5 * w * w};
-    quad.add(qrow, df, weight);
-    lin.add(qrow, df, weight);
+    ++used;
+    const double df = values[j] - values[v], weight = 1 / (r2 * r2);
+    const double row[9] = {u,         w,         0.5 * u * u,   u * w,         0.5 * w * w,
+                           u * u * u, u * u * w, u * w * w,     w * w * w};
+    cubic.add(row, df, weight);
+    quad.add(row, df, weight);
+    lin.add(row, df, weight);
   }
   std::array<double, kMaxUnknowns> x;
-  if (quad.solve(1e-9, x) < 5) lin.solve(1e-12, x);
+  if (used < 12 || cubic.solve(1e-10, x) < 9)
+    if (quad.solve(1e-9, x) < 5) lin.solve(1e-12, x);
   return (1 / h) * (x[0] * t1 + x[1] * t2);
+}
+
+// Appends the neighbours of the vertices in points[from..] not yet present.
+void grow_ring(const Neighbours& nb, size_t v, std::vector<uint32_t>& points) {
+  const size_t n = points.size();
+  for (size_t a = 0; a < n; ++a)
+    for (uint32_t k : nb.of(points[a]))
+      if (k != v) points.push_back(k);
+  std::sort(points.begin(), points.end());
+  points.erase(std::unique(points.begin(), points.end()), points.end());
 }
 
 }  // namespace
@@ -225,14 +242,9 @@ std::vector<Vec3> estimate_vertex_gradients(const TriangleMesh& mesh,
       continue;
     }
     points.assign(ring.begin(), ring.end());
-    if (ring.size() < 6) {  // boundary or low valence: add the two-ring
-      for (uint32_t j : ring)
-        for (uint32_t k : nb.of(j))
-          if (k != v) points.push_back(k);
-      std::sort(points.begin(), points.end());
-      points.erase(std::unique(points.begin(), points.end()), points.end());
-    }
-    grads[v] = surface_quadratic_fit(mesh, values, v, points, h, normals[v]);
+    grow_ring(nb, v, points);                       // two-ring
+    if (points.size() < 18) grow_ring(nb, v, points);  // boundary: three-ring
+    grads[v] = surface_polynomial_fit(mesh, values, v, points, h, normals[v]);
   }
   return grads;
 }

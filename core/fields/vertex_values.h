@@ -19,18 +19,23 @@
 // Vertex gradients: given by the caller (any 3D vectors; only their
 // components along the edges are used), or estimated by least squares over
 // each vertex's neighbours (VertexValuesOptions::gradient_fit):
-//  - surface_quadratic (default): the neighbours are expressed in the
-//    vertex's tangent plane (area-weighted vertex normal) and a quadratic
-//    u, v, u^2, uv, v^2 is fitted to the value differences; the gradient is
-//    its linear part (tangential, no normal component). Second-order accurate
-//    for a smooth function on the surface. Vertices with fewer than 6
-//    neighbours (boundary, low valence) also use the neighbours' neighbours;
-//    where the quadratic system is singular the fit drops to linear (u, v),
-//    then to the single direction the neighbours span. On planar pieces this
+//  - surface_polynomial (default): the two-ring of the vertex (three-ring
+//    where the two-ring has fewer than 18 vertices, e.g. on the boundary) is
+//    expressed in the vertex's tangent plane (area-weighted vertex normal,
+//    face normals sign-aligned) and a cubic in u, v (9 terms, no constant)
+//    is fitted to the value differences by least squares weighted 1/r^4
+//    (r = tangential distance relative to the one-ring's RMS edge length).
+//    The gradient is its linear part (tangential, no normal component):
+//    third-order accurate for a smooth function on a planar region, which
+//    makes cubic interpolation fourth order there like with exact gradients.
+//    Where the cubic system has fewer than 12 points or is singular the fit
+//    drops to a quadratic (5 terms), then to linear u, v (minimum norm, i.e.
+//    only the directions the neighbours span). On planar pieces this
 //    reproduces a linear function exactly; on curved meshes a 3D linear
-//    field a·p is reproduced to O(h^2 |a·n| / R) only, because the fit
-//    attributes the surface's curvature to the function (right for data that
-//    lives on the surface, such as geodesic distance).
+//    field a·p is reproduced only to O(h^2 |a·n| / R), because values alone
+//    cannot tell the field's normal derivative from the surface's curvature
+//    and the fit treats the data as a function on the surface (right for
+//    data that lives on the surface, such as geodesic distance).
 //  - ambient_linear: a 3D linear fit g·(P_j - P_i) = f_j - f_i over the
 //    one-ring (directions the ring does not span get 0). Reproduces any 3D
 //    linear field exactly on any mesh, but is only first-order accurate on
@@ -69,11 +74,11 @@ struct VertexValuesOptions {
     cubic,   ///< Cubic Bézier triangle from values and gradients (C0, quadratic precision).
   };
   enum class GradientFit {
-    surface_quadratic,  ///< Tangent-plane quadratic least squares (default, second order).
+    surface_polynomial,  ///< Tangent-plane cubic least squares over the two-ring (default).
     ambient_linear,     ///< 3D linear least squares over the one-ring (exact for 3D linear).
   };
   Interpolation interpolation = Interpolation::cubic;
-  GradientFit gradient_fit = GradientFit::surface_quadratic;  ///< Used only without gradients.
+  GradientFit gradient_fit = GradientFit::surface_polynomial;  ///< Used only without gradients.
   std::string name;  ///< Optional name for description(), e.g. the file it came from.
 };
 
@@ -128,7 +133,7 @@ class VertexValuesField : public Field {
 /// InvalidInput for an invalid mesh or a wrong value count.
 std::vector<Vec3> estimate_vertex_gradients(
     const TriangleMesh& mesh, std::span<const double> values,
-    VertexValuesOptions::GradientFit fit = VertexValuesOptions::GradientFit::surface_quadratic);
+    VertexValuesOptions::GradientFit fit = VertexValuesOptions::GradientFit::surface_polynomial);
 
 /// Reads one value per line from a text file. '#' starts a comment to the end
 /// of the line; blank lines are skipped; every other line holds exactly one
