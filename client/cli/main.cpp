@@ -26,6 +26,7 @@
 
 #include "core/errors.h"
 #include "core/fields/builtins.h"
+#include "core/fields/field_spec.h"
 #include "core/isolines.h"
 #include "core/mesh.h"
 #include "core/mesh_io.h"
@@ -71,7 +72,16 @@ constexpr const char* kExtractHelp =
     "Required:\n"
     "  --mesh FILE            Mesh to slice: .obj, .off, .ply or .stl.\n"
     "  --field EXPR_OR_NAME   A built-in name ('isoslice functions') or an expression\n"
-    "                         in x, y, z, e.g. 'sqrt(x^2+y^2) - z'.\n"
+    "                         in x, y, z, e.g. 'sqrt(x^2+y^2) - z'. Or, instead:\n"
+    "  --field-vertex-values FILE  one value per mesh vertex, one per line\n"
+    "                         (cubic inside faces; --interpolation linear for PLM's).\n"
+    "  --field-grid FILE      a 3D grid (.grid header + raw float32, or raw NRRD);\n"
+    "                         tricubic, or --interpolation linear.\n"
+    "  --field-sdf MESH       signed distance to another mesh (--unsigned: |d|).\n"
+    "  --field-udf POINTS     distance to a point cloud (.xyz or .ply).\n"
+    "  --field-geodesic SRC   geodesic distance on the mesh from sources: vertex ids\n"
+    "                         '12,57', or a file of 'v ID' / 'f FACE b0 b1 b2' lines;\n"
+    "                         --geodesic exact (default) or heat.\n"
     "  --iso C[,C...]         Isovalues, comma-separated, e.g. --iso=-0.5,0.5,1.5.\n"
     "  --out LINES.obj        Output polylines: one 'o iso_<k>' group per isovalue.\n"
     "\n"
@@ -104,7 +114,9 @@ constexpr const char* kExtractHelp =
 /// Everything one extraction needs, independent of where it runs.
 struct JobSpec {
   std::string mesh_path;
-  std::string field;  ///< Built-in name or expression, as given.
+  std::string field;  ///< The field flag's value, as given (for stats and messages).
+  FieldSpec field_spec;
+  std::vector<std::string_view> field_flags;  ///< Which --field* flags were given.
   std::vector<double> isovalues;
   IsolineMethod method = IsolineMethod::power;
   int samples = IsolineOptions{}.samples;
@@ -175,7 +187,67 @@ struct FlagDef {
 const std::vector<FlagDef>& extract_flags() {
   static const std::vector<FlagDef> flags = {
       {"--mesh", true, [](JobSpec& s, std::string_view v) { s.mesh_path = v; }},
-      {"--field", true, [](JobSpec& s, std::string_view v) { s.field = v; }},
+      {"--field", true,
+       [](JobSpec& s, std::string_view v) {
+         s.field = v;
+         s.field_spec.kind = FieldSpec::Kind::expression;
+         s.field_spec.expression = v;
+         s.field_flags.push_back("--field");
+       }},
+      {"--field-vertex-values", true,
+       [](JobSpec& s, std::string_view v) {
+         s.field = v;
+         s.field_spec.kind = FieldSpec::Kind::vertex_values;
+         s.field_spec.path = v;
+         s.field_flags.push_back("--field-vertex-values");
+       }},
+      {"--field-grid", true,
+       [](JobSpec& s, std::string_view v) {
+         s.field = v;
+         s.field_spec.kind = FieldSpec::Kind::grid;
+         s.field_spec.path = v;
+         s.field_flags.push_back("--field-grid");
+       }},
+      {"--field-sdf", true,
+       [](JobSpec& s, std::string_view v) {
+         s.field = v;
+         s.field_spec.kind = FieldSpec::Kind::mesh_distance;
+         s.field_spec.path = v;
+         s.field_flags.push_back("--field-sdf");
+       }},
+      {"--field-udf", true,
+       [](JobSpec& s, std::string_view v) {
+         s.field = v;
+         s.field_spec.kind = FieldSpec::Kind::point_cloud_distance;
+         s.field_spec.path = v;
+         s.field_flags.push_back("--field-udf");
+       }},
+      {"--field-geodesic", true,
+       [](JobSpec& s, std::string_view v) {
+         s.field = v;
+         s.field_spec.kind = FieldSpec::Kind::geodesic;
+         s.field_spec.sources = v;
+         s.field_flags.push_back("--field-geodesic");
+       }},
+      {"--interpolation", true,
+       [](JobSpec& s, std::string_view v) {
+         if (v == "linear")
+           s.field_spec.linear = true;
+         else if (v == "cubic")
+           s.field_spec.linear = false;
+         else
+           throw UsageError("--interpolation: " + in_quotes(v) + " is not one of cubic, linear");
+       }},
+      {"--unsigned", false, [](JobSpec& s, std::string_view) { s.field_spec.unsigned_distance = true; }},
+      {"--geodesic", true,
+       [](JobSpec& s, std::string_view v) {
+         if (v == "exact")
+           s.field_spec.heat = false;
+         else if (v == "heat")
+           s.field_spec.heat = true;
+         else
+           throw UsageError("--geodesic: " + in_quotes(v) + " is not one of exact, heat");
+       }},
       {"--iso", true,
        [](JobSpec& s, std::string_view v) { s.isovalues = parse_isovalues("--iso", v); }},
       {"--out", true, [](JobSpec& s, std::string_view v) { s.out_path = v; }},
@@ -263,7 +335,7 @@ std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args) 
   }
 
   for (auto [value_missing, name] : {std::pair{spec.mesh_path.empty(), "--mesh FILE"},
-                                     {spec.field.empty(), "--field EXPR_OR_NAME"},
+                                     {spec.field_flags.empty(), "--field EXPR_OR_NAME (or another --field-* flag)"},
                                      {spec.isovalues.empty(), "--iso C[,C...]"},
                                      {spec.out_path.empty(), "--out LINES.obj"}}) {
     if (value_missing)
@@ -271,12 +343,28 @@ std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args) 
                        " (see 'isoslice extract --help')");
   }
   if (spec.out_path == spec.stats_path) throw UsageError("--out and --stats name the same file");
+  if (spec.field_flags.size() > 1)
+    throw UsageError(std::string(spec.field_flags[0]) + " and " + std::string(spec.field_flags[1]) +
+                     " both give the field; use one");
+  using Kind = FieldSpec::Kind;
+  const Kind kind = spec.field_spec.kind;
+  // Fields defined in space cannot follow a normalization of the mesh alone.
+  if (spec.normalize && (kind == Kind::grid || kind == Kind::mesh_distance ||
+                         kind == Kind::point_cloud_distance))
+    throw UsageError(std::string("--normalize moves the mesh but not the data of ") +
+                     std::string(spec.field_flags[0]) + "; give the mesh in the data's coordinates");
   // Each method has its own sampling flag; the other one would be ignored.
   auto given = [&](std::string_view flag) {
     return std::find(seen.begin(), seen.end(), flag) != seen.end();
   };
   if (spec.method == IsolineMethod::power && given("--plm-subdivisions"))
     throw UsageError("--plm-subdivisions needs --method plm");
+  if (given("--interpolation") && kind != Kind::vertex_values && kind != Kind::grid)
+    throw UsageError("--interpolation applies to --field-vertex-values and --field-grid");
+  if (given("--unsigned") && kind != Kind::mesh_distance)
+    throw UsageError("--unsigned applies to --field-sdf");
+  if (given("--geodesic") && kind != Kind::geodesic)
+    throw UsageError("--geodesic applies to --field-geodesic");
   if (spec.method == IsolineMethod::plm && given("--samples"))
     throw UsageError("--samples applies to --method power; plm uses --plm-subdivisions");
   return spec;
@@ -300,7 +388,15 @@ bool is_identifier(std::string_view s) {
   return true;
 }
 
-std::unique_ptr<ExpressionField> make_field(const std::string& text) {
+std::unique_ptr<Field> make_cli_field(const JobSpec& spec, const TriangleMesh& mesh) {
+  if (spec.field_spec.kind != FieldSpec::Kind::expression) {
+    try {
+      return make_field(spec.field_spec, mesh);
+    } catch (const InvalidInput& e) {
+      throw InvalidInput(std::string(spec.field_flags[0]) + ": " + e.what());
+    }
+  }
+  const std::string& text = spec.field_spec.expression;
   try {
     return make_expression_field(text);
   } catch (const InvalidInput& e) {
@@ -327,10 +423,12 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 
 JobOutcome run_local(const JobSpec& spec) {
   auto t0 = std::chrono::steady_clock::now();
-  // The field first: a bad expression should not wait for a large mesh.
-  std::unique_ptr<ExpressionField> field = make_field(spec.field);
+  // An expression first: a typo should not wait for a large mesh.
+  std::unique_ptr<Field> field;
+  if (spec.field_spec.kind == FieldSpec::Kind::expression) field = make_cli_field(spec, TriangleMesh{});
   TriangleMesh mesh = read_mesh(spec.mesh_path);
   if (spec.normalize) normalize_to_unit_cube(mesh);
+  if (!field) field = make_cli_field(spec, mesh);
 
   IsolineOptions opts;
   opts.method = spec.method;
