@@ -251,6 +251,48 @@ if expect_ok "extract an isovalue outside the range" extract --mesh "$SPHERE" --
   check "no l lines" test "$(grep -c '^l ' "$TMP/empty.obj")" -eq 0
 fi
 
+# ---- Field kinds other than expressions -------------------------------------
+NV=$(grep -c '^v ' "$SPHERE")
+awk '/^v /{print $4}' "$SPHERE" >"$TMP/z.txt"                # f = z at every vertex
+head -n $((NV - 1)) "$TMP/z.txt" >"$TMP/short.txt"
+{ head -n $((NV - 1)) "$TMP/z.txt"; echo nan; } >"$TMP/nan.txt"
+if expect_ok "extract --field-vertex-values" extract --mesh "$SPHERE" \
+  --field-vertex-values "$TMP/z.txt" --iso 0.5 --out "$TMP/vv.obj" --quiet; then
+  check "vertex values of z: one closed loop" test "$(grep -c '^l ' "$TMP/vv.obj")" -eq 1
+fi
+expect_bad_input "vertex values: wrong count" "$((NV - 1)).*$NV|$NV.*$((NV - 1))" extract \
+  --mesh "$SPHERE" --field-vertex-values "$TMP/short.txt" --iso 0.5 --out "$TMP/x.obj"
+expect_bad_input "vertex values: NaN" "nan|finite" extract --mesh "$SPHERE" \
+  --field-vertex-values "$TMP/nan.txt" --iso 0.5 --out "$TMP/x.obj"
+printf 'dims 0 4 4\norigin 0 0 0\nspacing 1 1 1\ndata g.raw\n' >"$TMP/zero.grid"
+expect_bad_input "grid: zero dims" "dim" extract --mesh "$SPHERE" --field-grid "$TMP/zero.grid" \
+  --iso 0 --out "$TMP/x.obj"
+printf 'dims 4 4 4\norigin 0 0 0\nspacing 1 -1 1\ndata g.raw\n' >"$TMP/neg.grid"
+expect_bad_input "grid: negative spacing" "spacing" extract --mesh "$SPHERE" \
+  --field-grid "$TMP/neg.grid" --iso 0 --out "$TMP/x.obj"
+expect_bad_input "geodesic: source out of range" "99999" extract --mesh "$SPHERE" \
+  --field-geodesic 99999 --iso 0.5 --out "$TMP/x.obj"
+if [ -n "$DATA" ]; then
+  expect_bad_input "udf: empty point cloud" "empty|no point" extract --mesh "$SPHERE" \
+    --field-udf "$DATA/udf_empty.xyz" --iso 0.1 --out "$TMP/x.obj"
+  expect_bad_input "sdf: reference mesh fails to load" "sdf_bad_index" extract --mesh "$SPHERE" \
+    --field-sdf "$DATA/sdf_bad_index.off" --iso 0 --out "$TMP/x.obj"
+  if expect_ok "extract --field-udf" extract --mesh "$SPHERE" --field-udf "$DATA/udf_square.xyz" \
+    --iso 0.2 --out "$TMP/udf.obj" --quiet; then
+    check "udf output has polylines or an empty group" grep -qx "o iso_0" "$TMP/udf.obj"
+  fi
+fi
+expect_bad_input "sdf: missing reference mesh" "nowhere" extract --mesh "$SPHERE" \
+  --field-sdf "$TMP/nowhere.off" --iso 0 --out "$TMP/x.obj"
+if expect_ok "extract --field-geodesic" extract --mesh "$SPHERE" --field-geodesic 0 --iso 0.5 \
+  --out "$TMP/geo.obj" --quiet; then
+  check "geodesic from one vertex: one closed loop" test "$(grep -c '^l ' "$TMP/geo.obj")" -eq 1
+fi
+expect_bad_input "two field flags" "both" extract --mesh "$SPHERE" --field z \
+  --field-geodesic 0 --iso 0.5 --out "$TMP/x.obj"
+expect_bad_input "--normalize with a spatial field" "normalize" extract --mesh "$SPHERE" \
+  --normalize --field-sdf "$SPHERE" --iso 0 --out "$TMP/x.obj"
+
 echo
 echo "$passed passed, $failed failed"
 [ "$failed" -eq 0 ]
