@@ -396,14 +396,32 @@ TEST(MeshDistanceTiming, ReportsBuildTimeAndQueryRate) {
       auto t3 = std::chrono::steady_clock::now();
       for (Vec3 p : pts) (void)sdf.closest_point(p);
       auto t4 = std::chrono::steady_clock::now();
+      double wsum = 0;
+      for (Vec3 p : pts) wsum += sdf.winding_number(p);
+      auto t5 = std::chrono::steady_clock::now();
+      // Near the surface, as when contouring on a nearby mesh: vertices moved
+      // by up to 2% of the size.
+      std::vector<Vec3> near(std::min<size_t>(20000, mesh.num_vertices()));
+      std::mt19937 rng(11);
+      std::uniform_real_distribution<double> jitter(-0.02, 0.02);
+      for (size_t i = 0; i < near.size(); ++i)
+        near[i] = mesh.vertex(i * mesh.num_vertices() / near.size()) + Vec3{jitter(rng), jitter(rng), jitter(rng)};
+      std::vector<double> nv(near.size());
+      std::vector<Vec3> ng(near.size());
+      auto t6 = std::chrono::steady_clock::now();
+      sdf.evaluate(near, {}, nv, ng);
+      auto t7 = std::chrono::steady_clock::now();
       const double build = std::chrono::duration<double>(t1 - t0).count();
       const double query = std::chrono::duration<double>(t2 - t1).count();
       const double closest = std::chrono::duration<double>(t4 - t3).count();
+      const double wind = std::chrono::duration<double>(t5 - t4).count();
+      const double near_query = std::chrono::duration<double>(t7 - t6).count();
       std::printf(
-          "%-24s %6zu faces beta %.0f: build %.3f s, %.0f queries/s (value+gradient+sign; closest "
-          "point alone %.0f/s), max |w - w_exact| %.1e over 200 points, closed %d\n",
-          name, sdf.num_faces(), beta, build, pts.size() / query, pts.size() / closest, worst,
-          sdf.closed());
+          "%-24s %6zu faces beta %.0f: build %.3f s; queries/s (value+gradient+sign) %.0f in the "
+          "box, %.0f near the surface; closest point alone %.0f/s, winding number alone %.0f/s; "
+          "max |w - w_exact| %.1e (200 points); closed %d%s\n",
+          name, sdf.num_faces(), beta, build, pts.size() / query, near.size() / near_query,
+          pts.size() / closest, pts.size() / wind, worst, sdf.closed(), wsum > -1 ? "" : " ");
       EXPECT_LT(worst, 0.01);
     }
     ++measured;
