@@ -87,6 +87,38 @@ struct LeastSquares {
       for (int j = 0; j < k; ++j) ata[i][j] += w * row[i] * row[j];
     }
   }
+  // Cholesky solve; false (x untouched) if a pivot falls below rel_tol times
+  // the largest diagonal entry, i.e. the system is (nearly) singular.
+  bool solve_full_rank(double rel_tol, std::array<double, kMaxUnknowns>& x) const {
+    Mat l{};
+    double dmax = 0;
+    for (int i = 0; i < k; ++i) dmax = std::max(dmax, ata[i][i]);
+    if (!(dmax > 0)) return false;
+    for (int j = 0; j < k; ++j) {
+      double d = ata[j][j];
+      for (int m = 0; m < j; ++m) d -= l[j][m] * l[j][m];
+      if (!(d > rel_tol * dmax)) return false;
+      l[j][j] = std::sqrt(d);
+      for (int i = j + 1; i < k; ++i) {
+        double s = ata[i][j];
+        for (int m = 0; m < j; ++m) s -= l[i][m] * l[j][m];
+        l[i][j] = s / l[j][j];
+      }
+    }
+    std::array<double, kMaxUnknowns> y{};
+    for (int i = 0; i < k; ++i) {
+      double s = atb[i];
+      for (int m = 0; m < i; ++m) s -= l[i][m] * y[m];
+      y[i] = s / l[i][i];
+    }
+    x.fill(0);
+    for (int i = k - 1; i >= 0; --i) {
+      double s = y[i];
+      for (int m = i + 1; m < k; ++m) s -= l[m][i] * x[m];
+      x[i] = s / l[i][i];
+    }
+    return true;
+  }
   // Minimum-norm solution, eigenvalues below rel_tol * max dropped. Returns
   // the number of eigenvalues kept (the rank).
   int solve(double rel_tol, std::array<double, kMaxUnknowns>& x) const {
@@ -199,8 +231,8 @@ Vec3 surface_polynomial_fit(const TriangleMesh& mesh, std::span<const double> va
     lin.add(row, df, weight);
   }
   std::array<double, kMaxUnknowns> x;
-  if (used < 12 || cubic.solve(1e-10, x) < 9)
-    if (quad.solve(1e-9, x) < 5) lin.solve(1e-12, x);
+  if (used < 12 || !cubic.solve_full_rank(1e-10, x))
+    if (!quad.solve_full_rank(1e-9, x)) lin.solve(1e-12, x);
   return (1 / h) * (x[0] * t1 + x[1] * t2);
 }
 
