@@ -304,37 +304,22 @@ TEST(GeodesicField, NoFaceContextGivesNaNAndUnreachableGivesInfinity) {
   field.evaluate(pts, {}, v, g);
   EXPECT_TRUE(std::isnan(v[0]));
   EXPECT_TRUE(std::isinf(field.vertex_distances()[offset]));
-  EXPECT_FALSE(field.range(Box3{{0, 0, 0}, {1, 1, 0}}).has_value());
   EXPECT_THROW(field.evaluate(pts, faces, std::span<double>(v).first(2), g), InvalidInput);
   // The heat method refuses a disconnected mesh.
   EXPECT_THROW(GeodesicDistanceField(two, {GeodesicSource::at_vertex(0)}, with(Method::heat)),
                InvalidInput);
 }
 
-TEST(GeodesicField, RangeIsConservative) {
+TEST(GeodesicField, RangeOnlyForHeatCubic) {
   TriangleMesh sphere = make_icosphere(3);
-  for (Method m : {Method::exact, Method::heat}) {
-  GeodesicDistanceField field(sphere, {GeodesicSource::at_vertex(3)}, with(m));
+  const Box3 box{{-1.1, -1.1, -1.1}, {1.1, 1.1, 1.1}};
+  EXPECT_FALSE(GeodesicDistanceField(sphere, {GeodesicSource::at_vertex(3)}).range(box));
+  GeodesicDistanceField heat(sphere, {GeodesicSource::at_vertex(3)}, with(Method::heat));
   Queries q = make_queries(sphere, 2);
-  Eval e = evaluate(field, q);
-  std::mt19937 rng(7);
-  std::uniform_real_distribution<double> u(-1.1, 1.1);
-  for (int trial = 0; trial < 200; ++trial) {
-    Vec3 a{u(rng), u(rng), u(rng)}, b{u(rng), u(rng), u(rng)};
-    Box3 box{{std::min(a.x, b.x), std::min(a.y, b.y), std::min(a.z, b.z)},
-             {std::max(a.x, b.x), std::max(a.y, b.y), std::max(a.z, b.z)}};
-    auto r = field.range(box);
-    if (m == Method::heat && !r) continue;  // heat: no face meets the box
-    ASSERT_TRUE(r.has_value());
-    for (size_t i = 0; i < q.points.size(); ++i) {
-      const Vec3 p = q.points[i];
-      if (p.x < box.lo.x || p.y < box.lo.y || p.z < box.lo.z || p.x > box.hi.x ||
-          p.y > box.hi.y || p.z > box.hi.z)
-        continue;
-      ASSERT_TRUE(r->contains(e.values[i])) << e.values[i] << " not in [" << r->lo << ", " << r->hi << "]";
-    }
-  }
-  }
+  Eval e = evaluate(heat, q);
+  auto r = heat.range(box);
+  ASSERT_TRUE(r.has_value());
+  for (double v : e.values) EXPECT_TRUE(r->contains(v)) << v;
 }
 
 void expect_invalid(const std::function<void()>& fn, const std::string& part) {
@@ -480,6 +465,34 @@ TEST(GeodesicField, ElephantTimings) {
           field.build_info().solve_seconds, q.points.size(), s, q.points.size() / s,
           field.gradient_fallbacks());
       for (double v : e.values) ASSERT_TRUE(std::isfinite(v));
+      // Two threads on halves of the batch (queries are lock-free).
+      t0 = std::chrono::steady_clock::now();
+      const size_t half = q.points.size() / 2;
+      Eval par;
+      par.values.resize(q.points.size());
+      par.gradients.resize(q.points.size());
+      auto run = [&](size_t b, size_t n) {
+        field.evaluate(std::span(q.points).subspan(b, n), std::span(q.faces).subspan(b, n),
+                       std::span(par.values).subspan(b, n),
+                       std::span(par.gradients).subspan(b, n));
+      };
+      std::thread t1(run, 0, half), t2(run, half, q.points.size() - half);
+      t1.join();
+      t2.join();
+      const double s2 = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      EXPECT_EQ(par.values, e.values);
+      // End to end: ten isovalues across the range.
+      double dmax = 0;
+      for (double d : field.vertex_distances()) dmax = std::max(dmax, d);
+      std::vector<double> isos;
+      for (int k = 1; k <= 10; ++k) isos.push_back(dmax * k / 11);
+      IsolineResult r = extract_isolines(mesh, field, isos);
+      std::printf("  2 threads: %.3f s (%.0f queries/s); extract_isolines (10 values): total %.3f s, "
+                  "sampling %.3f s, crossings %.3f s, power diagram %.3f s, refinement %.3f s, %zu evaluations, %zu polylines, "
+                  "e_max %.2g, %u threads\n",
+                  s2, q.points.size() / s2, r.stats.seconds.total, r.stats.seconds.sampling, r.stats.seconds.crossings, r.stats.seconds.power_diagram,
+                  r.stats.seconds.refinement, r.stats.field_evaluations, r.stats.polylines,
+                  r.stats.e_max, r.stats.threads);
     }
   }
 }

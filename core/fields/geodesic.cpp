@@ -142,10 +142,7 @@ struct GeodesicDistanceField::Impl {
   std::unique_ptr<ShortestPath> sp;   // exact method
   std::unique_ptr<VertexValuesField> heat_cubic;  // heat method, cubic interpolation
   std::vector<double> vdist;          // per mesh vertex
-  std::vector<Vec3> source_points;    // 3D
   double max_edge = 0;
-  double max_vertex_distance = -1;    // over reachable vertices
-  bool all_reachable = true;
   mutable std::mutex query_mutex;     // only with an unaudited CGAL
   mutable std::atomic<size_t> fallbacks{0};
 
@@ -264,7 +261,6 @@ void GeodesicDistanceField::Impl::check_sources() {
                            std::to_string(V));
       if (to_sm[s.vertex] == kNone)
         throw InvalidInput(where + "vertex " + std::to_string(s.vertex) + " lies on no face");
-      source_points.push_back(mesh.vertex(s.vertex));
     } else {
       if (s.face >= F)
         throw InvalidInput(where + "face " + std::to_string(s.face) + " of " + std::to_string(F));
@@ -277,8 +273,6 @@ void GeodesicDistanceField::Impl::check_sources() {
         throw InvalidInput(where + "the heat method takes vertex sources only; use a vertex "
                            "or the exact method for a point on face " +
                            std::to_string(s.face));
-      source_points.push_back(b.x * corner_point(s.face, 0) + b.y * corner_point(s.face, 1) +
-                              b.z * corner_point(s.face, 2));
     }
   }
 }
@@ -345,8 +339,7 @@ void GeodesicDistanceField::Impl::build_heat() {
   sm.remove_property_map(dmap);
   if (opts.heat_interpolation == GeodesicOptions::Interpolation::cubic) {
     VertexValuesOptions vo;
-    vo.interpolation = VertexValuesOptions::Interpolation::cubic;
-    vo.gradient_fit = VertexValuesOptions::GradientFit::surface_quadratic;
+    vo.interpolation = VertexValuesOptions::Interpolation::cubic;  // default gradient fit
     vo.name = "heat geodesic distance";
     heat_cubic = std::make_unique<VertexValuesField>(mesh, vdist, std::vector<Vec3>{}, vo);
   }
@@ -567,12 +560,6 @@ GeodesicDistanceField::GeodesicDistanceField(const TriangleMesh& mesh,
   else
     m.build_heat();
   m.info.solve_seconds = seconds_since(t0);
-  for (double d : m.vdist) {
-    if (std::isfinite(d))
-      m.max_vertex_distance = std::max(m.max_vertex_distance, d);
-  }
-  for (uint32_t s = 0; s < m.from_sm.size(); ++s)
-    if (!std::isfinite(m.vdist[m.from_sm[s]])) m.all_reachable = false;
 }
 
 GeodesicDistanceField::~GeodesicDistanceField() = default;
@@ -596,26 +583,13 @@ void GeodesicDistanceField::evaluate(std::span<const Vec3> points,
 }
 
 std::optional<Interval> GeodesicDistanceField::range(const Box3& box) const {
-  const Impl& m = *impl_;
-  if (!m.all_reachable || m.max_vertex_distance < 0) return std::nullopt;
-  double lo = kInf;
-  for (Vec3 s : m.source_points) {
-    const Vec3 q{std::clamp(s.x, box.lo.x, box.hi.x), std::clamp(s.y, box.lo.y, box.hi.y),
-                 std::clamp(s.z, box.lo.z, box.hi.z)};
-    lo = std::min(lo, norm(s - q));
-  }
-  const double hi = m.max_vertex_distance + m.max_edge;
-  if (m.heat_cubic) return m.heat_cubic->range(box);
-  if (m.opts.method == GeodesicOptions::Method::heat) {
-    // Heat distances are approximate and not bounded below by the straight
-    // line; the linear interpolant stays within the vertex values.
-    double vmin = kInf;
-    for (double d : m.vdist) vmin = std::min(vmin, d);
-    return Interval{std::max(0.0, vmin), m.max_vertex_distance};
-  }
-  // Shave a few ulps (and the rounding of the path lengths) off the bound.
-  lo = std::max(0.0, lo * (1 - 1e-12) - 1e-12 * m.max_edge);
-  return Interval{lo, hi * (1 + 1e-12)};
+  // The exact distance has no cheap bound tight enough to help: a box does
+  // not say which faces it meets, and the global one ([straight-line distance
+  // to the box, max vertex distance + longest edge]) never tightens, so it
+  // only made the core's hidden-loop search sample in vain (elephant, 10
+  // isovalues: 3.0 s instead of 0.5 s, same output).
+  if (impl_->heat_cubic) return impl_->heat_cubic->range(box);
+  return std::nullopt;
 }
 
 std::string GeodesicDistanceField::description() const {

@@ -68,8 +68,8 @@ struct GeodesicOptions {
   enum class Interpolation {
     linear,  ///< Barycentric; gradient constant per face (PLM-like isolines).
     cubic,   ///< VertexValuesField's cubic Bezier triangle (C0) with vertex
-             ///< gradients fitted by least squares (surface_quadratic), so
-             ///< isolines curve inside faces. Default.
+             ///< gradients fitted by its default least-squares surface fit,
+             ///< so isolines curve inside faces. Default.
   };
   Interpolation heat_interpolation = Interpolation::cubic;
 };
@@ -138,13 +138,13 @@ class GeodesicDistanceField : public Field {
   void evaluate(std::span<const Vec3> points, std::span<const uint32_t> faces,
                 std::span<double> values, std::span<Vec3> gradients) const override;
 
-  /// exact: a cheap conservative bound, [min over sources of the Euclidean
-  /// distance from the source to the box, max distance over the vertices +
-  /// the longest edge]: geodesic distance is never shorter than the straight
-  /// line, and every surface point is within one edge length (inside its
-  /// face) of a corner. nullopt if some vertex is unreachable.
-  /// heat: the bound of the interpolant (cubic: VertexValuesField::range;
-  /// linear: the range of all vertex distances).
+  /// exact and heat + linear: nullopt. No cheap bound from a box alone is
+  /// tight enough to help (the box does not say which faces it meets; the
+  /// global bound [straight-line distance to the box, max vertex distance +
+  /// longest edge] never tightens and made the core's hidden-loop search 6x
+  /// slower on elephant.off for the same output). heat + cubic:
+  /// VertexValuesField::range (the Bezier control-point hull of the faces
+  /// meeting the box).
   std::optional<Interval> range(const Box3& box) const override;
 
   /// "geodesic distance (exact) from N sources", or "(heat, cubic)" /
