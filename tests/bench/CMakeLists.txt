@@ -2,4 +2,4 @@
 # deploy/run-bench.sh). A plain program, not a ctest test: timings depend on
 # the machine and must not fail a build.
 add_executable(isoslice-bench isoline_bench.cpp)
-target_link_libraries(isoslice-bench PRIVATE isoslice_core isoslice_warnings)
+target_link_libraries(isoslice-bench PRIVATE isoslice_fields isoslice_core isoslice_warnings)

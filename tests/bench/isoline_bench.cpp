@@ -6,7 +6,7 @@
 // core's own statistics (|f - c| along the output segments, paper 4.1).
 //
 // Usage: isoslice-bench [--data DIR] [--threads T] [--repeat N] [--quick]
-//                       [--cases all|table2|table3|speed] [--json FILE]
+//                       [--cases all|table2|table3|speed|fields] [--json FILE]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -27,6 +27,12 @@
 #include <vector>
 
 #include "core/fields/builtins.h"
+#include "core/fields/geodesic.h"
+#include "core/fields/grid.h"
+#include "core/fields/mesh_distance.h"
+#include "core/fields/point_cloud_distance.h"
+#include "core/fields/vertex_values.h"
+#include "core/shapes.h"
 #include "core/isolines.h"
 #include "core/mesh.h"
 #include "core/mesh_io.h"
@@ -56,7 +62,7 @@ struct Args {
   if (msg) std::fprintf(stderr, "isoslice-bench: %s\n", msg);
   std::fprintf(stderr,
                "usage: isoslice-bench [--data DIR] [--threads T] [--repeat N] [--quick]\n"
-               "                      [--cases all|table2|table3|speed] [--json FILE]\n");
+               "                      [--cases all|table2|table3|speed|fields] [--json FILE]\n");
   std::exit(msg ? 2 : 0);
 }
 
@@ -89,7 +95,8 @@ Args parse_args(int argc, char** argv) {
       a.quick = true;
     } else if (s == "--cases") {
       a.cases = value();
-      if (a.cases != "all" && a.cases != "table2" && a.cases != "table3" && a.cases != "speed")
+      if (a.cases != "all" && a.cases != "table2" && a.cases != "table3" && a.cases != "speed" &&
+          a.cases != "fields")
         usage(("--cases: unknown group '" + a.cases + "'").c_str());
     } else if (s == "--json") {
       a.json = value();
@@ -823,12 +830,147 @@ std::vector<std::string> observations(const std::vector<CaseResult>& results) {
 
 }  // namespace
 
+// One row per field kind on a real mesh: build time, extraction time (its
+// sampling phase is where the field is queried) and errors, both |f - c| of
+// the field itself and, where the field samples a known function, of that
+// function (what a user of sampled data cares about).
+Table fields_table(const Args& args) {
+  Table t;
+  t.title = "field kinds (power N=10, elephant.off normalized)";
+  t.headers = {"field", "c", "ms build", "ms total", "ms sampling (queries)", "points",
+               "E_avg x1e3", "E_max x1e3", "E_max vs truth x1e3"};
+  TriangleMesh mesh = read_mesh(args.data + "/elephant.off");
+  normalize_to_unit_cube(mesh);
+  auto truth = make_expression_field("sin(3*x)*cos(2*y) + z");
+  auto seconds = [](auto t0) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  // E_max of the known function along the output segments.
+  auto emax_truth = [&](const IsolineResult& r, const Field& f) {
+    double e = 0;
+    for (const Polyline& pl : r.polylines) {
+      const size_t n = pl.points.size(), nseg = pl.closed ? n : n - 1;
+      for (size_t j = 0; j < nseg; ++j)
+        for (int i = 0; i < 8; ++i) {
+          Vec3 p = lerp(pl.points[j], pl.points[(j + 1) % n], i / 8.0);
+          double v;
+          Vec3 g;
+          f.evaluate({&p, 1}, {}, {&v, 1}, {&g, 1});
+          e = std::max(e, std::abs(v - r.isovalues[pl.iso]));
+        }
+    }
+    return e;
+  };
+  auto row = [&](const std::string& name, double c, double build, const Field& f,
+                 const Field* known) {
+    IsolineOptions opts;
+    opts.threads = args.threads;
+    const double iso[] = {c};
+    IsolineResult r = extract_isolines(mesh, f, iso, opts);  // warm-up
+    std::vector<double> tot, samp;
+    for (int k = 0; k < std::max(1, args.quick ? 1 : args.repeat); ++k) {
+      r = extract_isolines(mesh, f, iso, opts);
+      tot.push_back(r.stats.seconds.total);
+      samp.push_back(r.stats.seconds.sampling);
+    }
+    t.rows.push_back({text(name), {num_label(c), c}, ms(build), ms(median(tot)), ms(median(samp)),
+                      count(r.stats.points), scaled(r.stats.e_avg * 1e3),
+                      scaled(r.stats.e_max * 1e3),
+                      known ? scaled(emax_truth(r, *known) * 1e3) : text("-")});
+  };
+  row("expression (truth)", 0.3, 0, *truth, truth.get());
+  // Per-vertex samples of the known function.
+  std::vector<double> values(mesh.num_vertices());
+  for (size_t v = 0; v < mesh.num_vertices(); ++v) {
+    Vec3 p = mesh.vertex(v);
+    Vec3 g;
+    truth->evaluate({&p, 1}, {}, {&values[v], 1}, {&g, 1});
+  }
+  for (auto interp : {VertexValuesOptions::Interpolation::linear,
+                      VertexValuesOptions::Interpolation::cubic}) {
+    VertexValuesOptions o;
+    o.interpolation = interp;
+    auto t0 = std::chrono::steady_clock::now();
+    VertexValuesField f(mesh, values, {}, o);
+    double build = seconds(t0);
+    row(interp == VertexValuesOptions::Interpolation::linear ? "vertex values, linear"
+                                                             : "vertex values, cubic",
+        0.3, build, f, truth.get());
+  }
+  // A 64^3 grid of the known function over the mesh's box.
+  {
+    Box3 box = bounding_box(mesh);
+    Grid3 grid;
+    const int n = 64;
+    grid.dims = {size_t(n), size_t(n), size_t(n)};
+    grid.origin = box.lo;
+    grid.spacing = {(box.hi.x - box.lo.x) / (n - 1), (box.hi.y - box.lo.y) / (n - 1),
+                    (box.hi.z - box.lo.z) / (n - 1)};
+    grid.values.resize(size_t(n) * n * n);
+    for (int k = 0; k < n; ++k)
+      for (int j = 0; j < n; ++j)
+        for (int i = 0; i < n; ++i) {
+          Vec3 p{grid.origin.x + i * grid.spacing.x, grid.origin.y + j * grid.spacing.y,
+                 grid.origin.z + k * grid.spacing.z};
+          double v;
+          Vec3 g;
+          truth->evaluate({&p, 1}, {}, {&v, 1}, {&g, 1});
+          grid.values[(size_t(k) * n + j) * n + i] = static_cast<float>(v);
+        }
+    for (auto interp : {GridOptions::Interpolation::trilinear, GridOptions::Interpolation::tricubic}) {
+      GridOptions o;
+      o.interpolation = interp;
+      auto t0 = std::chrono::steady_clock::now();
+      GridField f(grid, o);
+      double build = seconds(t0);
+      row(interp == GridOptions::Interpolation::trilinear ? "grid 64^3, trilinear"
+                                                         : "grid 64^3, tricubic",
+          0.3, build, f, truth.get());
+    }
+  }
+  // Distances to a sphere of radius 0.5: as a mesh (signed) and as points.
+  auto sphere_distance = make_expression_field("sqrt(x^2+y^2+z^2) - 0.5");
+  {
+    TriangleMesh sphere = make_icosphere(5, 0.5);
+    auto t0 = std::chrono::steady_clock::now();
+    MeshDistanceField f(sphere);
+    double build = seconds(t0);
+    row("sdf to an icosphere (20K faces)", 0.05, build, f, sphere_distance.get());
+    std::vector<Vec3> pts;
+    for (size_t v = 0; v < sphere.num_vertices(); ++v) pts.push_back(sphere.vertex(v));
+    t0 = std::chrono::steady_clock::now();
+    PointCloudDistanceField u(pts);
+    build = seconds(t0);
+    row("udf to its 10K vertices", 0.05, build, u, nullptr);
+  }
+  for (auto method : {GeodesicOptions::Method::exact, GeodesicOptions::Method::heat}) {
+    GeodesicOptions o;
+    o.method = method;
+    GeodesicSource s;
+    s.kind = GeodesicSource::Kind::vertex;
+    s.vertex = 0;
+    auto t0 = std::chrono::steady_clock::now();
+    GeodesicDistanceField f(mesh, {s}, o);
+    double build = seconds(t0);
+    row(method == GeodesicOptions::Method::exact ? "geodesic, exact" : "geodesic, heat", 0.5,
+        build, f, nullptr);
+  }
+  t.notes.push_back(
+      "Truth: sin(3x) cos(2y) + z, sampled at the vertices or on the grid; E_max vs truth is "
+      "|truth - c| along the output, i.e. how well sampled data recovers the real isoline.");
+  t.notes.push_back(
+      "sdf truth: the distance to the exact sphere, which the 20K-face icosphere approximates "
+      "to about 1e-4. Geodesic: 'ms sampling' is the time of the exact distance queries.");
+  return t;
+}
+
 int main(int argc, char** argv) {
   Args args = parse_args(argc, argv);
   Bench bench(args);
   const bool do2 = args.cases == "all" || args.cases == "table2";
   const bool do3 = args.cases == "all" || args.cases == "table3";
   const bool dos = args.cases == "all" || args.cases == "speed";
+  const bool dof = args.cases == "all" || args.cases == "fields";
 
   std::printf("# isoslice benchmark\n\n");
   std::printf("repeat=%d (medians), threads=%u (0 = all: %u hardware threads), quick=%s, cases=%s, "
@@ -888,6 +1030,15 @@ int main(int argc, char** argv) {
     Table t = speed_table(rows, reps);
     print_table(stdout, t);
     tables.push_back(std::move(t));
+  }
+  if (dof) {
+    try {
+      Table t = fields_table(args);
+      print_table(stdout, t);
+      tables.push_back(std::move(t));
+    } catch (const std::exception& e) {
+      std::printf("fields table: %s\n\n", e.what());
+    }
   }
   if (!all.empty()) {
     Table o;
