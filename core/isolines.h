@@ -94,9 +94,9 @@ struct IsolineOptions {
                                     ///< interval bound alone decides).
   int plm_subdivisions = 1;         ///< PLM: each edge split into this many segments (K >= 1);
                                     ///< K = 1 is plain linear interpolation on the mesh.
-  int site_stride = 2;              ///< In faces with one curve piece, keep every n-th boundary
+  int site_stride = 1;              ///< In faces with one curve piece, keep every n-th boundary
                                     ///< site besides those next to the crossings (1 = all).
-  double min_point_spacing = 0.05;  ///< Power-diagram vertices closer than this fraction of
+  double min_point_spacing = 0.035; ///< Power-diagram vertices closer than this fraction of
                                     ///< their face's longest edge are thinned out (0 = keep all).
   int error_samples_per_segment = 8;  ///< Points per output segment for E_avg / E_max.
   unsigned threads = 0;             ///< 0 = all threads of the pool; 1 = run inline.
