@@ -131,6 +131,8 @@ struct Extraction {
     return static_cast<uint32_t>(nv + sample_offset[e] + j);
   }
   double sample_t(uint32_t e, int j) const { return sample_param[sample_offset[e] + j]; }
+  // The face passed as context for points on edge e (its first face).
+  uint32_t edge_face(uint32_t e) const { return et.edge_faces[et.edge_face_offsets[e]]; }
   Vec3 edge_point(uint32_t e, double t) const {
     const Edge& ed = et.edges[e];
     return lerp(mesh.vertex(ed.v0), mesh.vertex(ed.v1), t);
@@ -355,7 +357,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
           std::vector<double> vals(m);
           for (size_t ed = b; ed < e; ++ed) {
             const uint32_t edge = static_cast<uint32_t>(ed);
-            uint32_t face = ex.et.edge_faces[ex.et.edge_face_offsets[ed]];
+            uint32_t face = ex.edge_face(ed);
             for (int j = 0; j < n; ++j) {
               size_t id = (ed - b) * n + j;
               pts[id] = ex.edge_point(edge, double(j + 1) / double(n + 1));
@@ -451,7 +453,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
         std::vector<uint32_t> faces(last - first);
         for (size_t ed = b; ed < e; ++ed) {
           const uint32_t edge = static_cast<uint32_t>(ed);
-          uint32_t face = ex.et.edge_faces[ex.et.edge_face_offsets[ed]];
+          uint32_t face = ex.edge_face(ed);
           for (int j = 0; j < ex.edge_sample_count(edge); ++j) {
             size_t id = ex.edge_sample(edge, j) - first;
             pts[id] = ex.edge_point(edge, ex.sample_t(edge, j));
@@ -532,7 +534,7 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
         if (it % 3 == 2 || !(u > 0.02 && u < 0.98)) u = 0.5;  // guarantee progress
         cd.t = cd.ta + u * h;
         pts[q] = ex.edge_point(cd.edge, cd.t);
-        faces[q] = ex.et.edge_faces[ex.et.edge_face_offsets[cd.edge]];
+        faces[q] = ex.edge_face(cd.edge);
       }
       v1.resize(active.size());
       g1.resize(active.size());
@@ -687,7 +689,7 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
       for (size_t k = 0; k < active.size(); ++k) {
         const Bracket& b = brackets[active[k]];
         pts[k] = ex.edge_point(b.edge, t[active[k]]);
-        faces[k] = ex.et.edge_faces[ex.et.edge_face_offsets[b.edge]];
+        faces[k] = ex.edge_face(b.edge);
       }
       vals.resize(active.size());
       grads.resize(active.size());

@@ -184,6 +184,17 @@ struct FlagDef {
   std::function<void(JobSpec&, std::string_view value)> apply;
 };
 
+// A --field-* flag whose value names the field's data (a file, or for
+// geodesics the sources).
+FlagDef data_field_flag(std::string_view name, FieldSpec::Kind kind) {
+  return {name, true, [name, kind](JobSpec& s, std::string_view v) {
+            s.field = v;
+            s.field_spec.kind = kind;
+            (kind == FieldSpec::Kind::geodesic ? s.field_spec.sources : s.field_spec.path) = v;
+            s.field_flags.push_back(name);
+          }};
+}
+
 const std::vector<FlagDef>& extract_flags() {
   static const std::vector<FlagDef> flags = {
       {"--mesh", true, [](JobSpec& s, std::string_view v) { s.mesh_path = v; }},
@@ -194,41 +205,11 @@ const std::vector<FlagDef>& extract_flags() {
          s.field_spec.expression = v;
          s.field_flags.push_back("--field");
        }},
-      {"--field-vertex-values", true,
-       [](JobSpec& s, std::string_view v) {
-         s.field = v;
-         s.field_spec.kind = FieldSpec::Kind::vertex_values;
-         s.field_spec.path = v;
-         s.field_flags.push_back("--field-vertex-values");
-       }},
-      {"--field-grid", true,
-       [](JobSpec& s, std::string_view v) {
-         s.field = v;
-         s.field_spec.kind = FieldSpec::Kind::grid;
-         s.field_spec.path = v;
-         s.field_flags.push_back("--field-grid");
-       }},
-      {"--field-sdf", true,
-       [](JobSpec& s, std::string_view v) {
-         s.field = v;
-         s.field_spec.kind = FieldSpec::Kind::mesh_distance;
-         s.field_spec.path = v;
-         s.field_flags.push_back("--field-sdf");
-       }},
-      {"--field-udf", true,
-       [](JobSpec& s, std::string_view v) {
-         s.field = v;
-         s.field_spec.kind = FieldSpec::Kind::point_cloud_distance;
-         s.field_spec.path = v;
-         s.field_flags.push_back("--field-udf");
-       }},
-      {"--field-geodesic", true,
-       [](JobSpec& s, std::string_view v) {
-         s.field = v;
-         s.field_spec.kind = FieldSpec::Kind::geodesic;
-         s.field_spec.sources = v;
-         s.field_flags.push_back("--field-geodesic");
-       }},
+      data_field_flag("--field-vertex-values", FieldSpec::Kind::vertex_values),
+      data_field_flag("--field-grid", FieldSpec::Kind::grid),
+      data_field_flag("--field-sdf", FieldSpec::Kind::mesh_distance),
+      data_field_flag("--field-udf", FieldSpec::Kind::point_cloud_distance),
+      data_field_flag("--field-geodesic", FieldSpec::Kind::geodesic),
       {"--interpolation", true,
        [](JobSpec& s, std::string_view v) {
          if (v == "linear")
