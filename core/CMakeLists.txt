@@ -22,6 +22,7 @@ add_library(isoslice_core STATIC
   power_diagram.cpp
   plm.cpp
   polyline_io.cpp
+  cut_mesh.cpp
 )
 target_link_libraries(isoslice_core PUBLIC isoslice_base PRIVATE CGAL::CGAL isoslice_warnings)
 

@@ -1,0 +1,488 @@
+// Cutting a mesh along its isolines; see core/cut_mesh.h.
+#include "core/cut_mesh.h"
+
+#include <CGAL/Constrained_Delaunay_triangulation_2.h>
+#include <CGAL/Constrained_triangulation_face_base_2.h>
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Triangulation_face_base_with_info_2.h>
+#include <CGAL/Triangulation_vertex_base_with_info_2.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <string>
+#include <unordered_map>
+#include <utility>
+
+#include "core/errors.h"
+
+namespace isoslice {
+namespace {
+
+using K = CGAL::Epick;
+struct VertexInfo {
+  uint32_t id = kNoFace;  // global output vertex id
+};
+struct FaceInfo {
+  int region = -1;  // -2 outside, >= 0 region index within the face
+};
+using Vb = CGAL::Triangulation_vertex_base_with_info_2<VertexInfo, K>;
+using Fbi = CGAL::Triangulation_face_base_with_info_2<FaceInfo, K>;
+using Fb = CGAL::Constrained_triangulation_face_base_2<K, Fbi>;
+using Tds = CGAL::Triangulation_data_structure_2<Vb, Fb>;
+using Cdt = CGAL::Constrained_Delaunay_triangulation_2<K, Tds, CGAL::Exact_predicates_tag>;
+using Point2 = K::Point_2;
+using VertexHandle = Cdt::Vertex_handle;
+using FaceHandle = Cdt::Face_handle;
+
+/// How a global vertex's attributes derive from input vertices.
+struct Recipe {
+  std::array<uint32_t, 3> v{kNoFace, kNoFace, kNoFace};
+  std::array<double, 3> w{0, 0, 0};
+};
+
+struct OutTriangle {
+  std::array<uint32_t, 3> g;
+  uint32_t region;  // global region index
+};
+
+/// A set of output triangles that share one band.
+struct Region {
+  uint32_t face;  // input face, context for the field
+  Vec3 probe;     // point where the field checks the band
+  int orient_band = -1;
+  bool conflict = false;
+};
+
+uint64_t edge_key(uint32_t a, uint32_t b) {
+  if (a > b) std::swap(a, b);
+  return (uint64_t(a) << 32) | b;
+}
+
+double triangle_min_angle(Vec3 a, Vec3 b, Vec3 c) {
+  const Vec3 p[3] = {a, b, c};
+  double best = 180;
+  for (int k = 0; k < 3; ++k) {
+    Vec3 u = p[(k + 1) % 3] - p[k], v = p[(k + 2) % 3] - p[k];
+    double nu = norm(u), nv = norm(v);
+    if (nu == 0 || nv == 0) return 0;
+    double ang = std::atan2(norm(cross(u, v)), dot(u, v)) * 180 / M_PI;
+    best = std::min(best, ang);
+  }
+  return best;
+}
+
+}  // namespace
+
+CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, const Field& field,
+                   const CutOptions& opts) {
+  const auto t_start = std::chrono::steady_clock::now();
+  validate_mesh(mesh);
+  const size_t nv = mesh.num_vertices(), nf = mesh.num_faces();
+  CutResult out;
+  out.stats.faces_in = nf;
+
+  // Distinct sorted isovalues; canonical iso index per rank (first occurrence).
+  std::vector<double> sorted = isolines.isovalues;
+  for (double c : sorted)
+    if (!std::isfinite(c)) throw InvalidInput("cut_mesh: non-finite isovalue");
+  std::sort(sorted.begin(), sorted.end());
+  sorted.erase(std::unique(sorted.begin(), sorted.end()), sorted.end());
+  const size_t num_bands = sorted.size() + 1;
+  std::vector<int> iso_rank(isolines.isovalues.size(), -1);
+  {
+    std::vector<char> taken(sorted.size(), 0);
+    for (size_t i = 0; i < isolines.isovalues.size(); ++i) {
+      size_t r = std::lower_bound(sorted.begin(), sorted.end(), isolines.isovalues[i]) - sorted.begin();
+      if (!taken[r]) {
+        taken[r] = 1;
+        iso_rank[i] = int(r);
+      }
+    }
+  }
+  auto band_of_value = [&](double f) {
+    return int(std::lower_bound(sorted.begin(), sorted.end(), f) - sorted.begin());
+  };
+  auto crossing_rank = [&](uint32_t c) {
+    uint32_t iso = c < isolines.crossing_iso.size() ? isolines.crossing_iso[c] : 0;
+    return iso < iso_rank.size() ? iso_rank[iso] : -1;
+  };
+
+  // Global vertices: [0, nv) originals, then one per edge crossing, then new points.
+  std::vector<Vec3> gpos;
+  std::vector<Recipe> recipe;
+  gpos.reserve(nv + isolines.crossings.size());
+  recipe.reserve(nv + isolines.crossings.size());
+  for (size_t v = 0; v < nv; ++v) {
+    gpos.push_back(mesh.vertex(v));
+    Recipe r;
+    r.v[0] = uint32_t(v);
+    r.w[0] = 1;
+    recipe.push_back(r);
+  }
+  std::vector<uint32_t> crossing_gid(isolines.crossings.size(), kNoFace);
+  std::unordered_map<uint64_t, std::vector<uint32_t>> edge_crossings;
+  for (size_t i = 0; i < isolines.crossings.size(); ++i) {
+    const Crossing& c = isolines.crossings[i];
+    if (crossing_rank(uint32_t(i)) < 0) continue;
+    if (c.edge == kNoFace) {
+      if (c.vertex >= nv) throw InvalidInput("cut_mesh: crossing " + std::to_string(i) +
+                                             " refers to vertex " + std::to_string(c.vertex));
+      crossing_gid[i] = c.vertex;
+      continue;
+    }
+    if (c.edge >= isolines.edges.size())
+      throw InvalidInput("cut_mesh: crossing " + std::to_string(i) + " refers to edge " +
+                         std::to_string(c.edge) + " of " + std::to_string(isolines.edges.size()));
+    const Edge& e = isolines.edges[c.edge];
+    if (e.v0 >= nv || e.v1 >= nv) throw InvalidInput("cut_mesh: isolines do not fit the mesh");
+    crossing_gid[i] = uint32_t(gpos.size());
+    gpos.push_back(c.position);
+    Recipe r;
+    r.v = {e.v0, e.v1, kNoFace};
+    r.w = {1 - c.t, c.t, 0};
+    recipe.push_back(r);
+    edge_crossings[edge_key(e.v0, e.v1)].push_back(uint32_t(i));
+  }
+
+  // Pieces per face (CSR).
+  std::vector<uint32_t> piece_offsets(nf + 1, 0), face_pieces;
+  for (const CurvePiece& p : isolines.pieces)
+    if (p.face < nf && p.iso < iso_rank.size() && iso_rank[p.iso] >= 0) ++piece_offsets[p.face + 1];
+  for (size_t f = 0; f < nf; ++f) piece_offsets[f + 1] += piece_offsets[f];
+  face_pieces.resize(piece_offsets[nf]);
+  {
+    std::vector<uint32_t> fill(piece_offsets.begin(), piece_offsets.end() - 1);
+    for (size_t i = 0; i < isolines.pieces.size(); ++i) {
+      const CurvePiece& p = isolines.pieces[i];
+      if (p.face < nf && p.iso < iso_rank.size() && iso_rank[p.iso] >= 0)
+        face_pieces[fill[p.face]++] = uint32_t(i);
+    }
+  }
+
+  std::vector<OutTriangle> tris;
+  tris.reserve(nf + 4 * isolines.pieces.size());
+  std::vector<Region> regions;
+  regions.reserve(nf);
+
+  for (size_t f = 0; f < nf; ++f) {
+    const uint32_t cv[3] = {mesh.corner(f, 0), mesh.corner(f, 1), mesh.corner(f, 2)};
+    const Vec3 p[3] = {mesh.vertex(cv[0]), mesh.vertex(cv[1]), mesh.vertex(cv[2])};
+    // Crossings on each local edge k (corner k -> k+1), sorted along it.
+    std::array<std::vector<std::pair<double, uint32_t>>, 3> on_edge;
+    bool any_crossing = false;
+    for (int k = 0; k < 3; ++k) {
+      uint32_t a = cv[k], b = cv[(k + 1) % 3];
+      if (a == b) continue;
+      auto it = edge_crossings.find(edge_key(a, b));
+      if (it == edge_crossings.end()) continue;
+      for (uint32_t c : it->second) {
+        double t = isolines.crossings[c].t;
+        on_edge[k].push_back({a < b ? t : 1 - t, c});
+      }
+      std::sort(on_edge[k].begin(), on_edge[k].end());
+      any_crossing = any_crossing || !on_edge[k].empty();
+    }
+    const uint32_t pb = piece_offsets[f], pe = piece_offsets[f + 1];
+    const Vec3 centroid = (1.0 / 3) * (p[0] + p[1] + p[2]);
+    if (!any_crossing && pb == pe) {  // copied unchanged
+      regions.push_back({uint32_t(f), centroid, -1, false});
+      tris.push_back({{cv[0], cv[1], cv[2]}, uint32_t(regions.size() - 1)});
+      continue;
+    }
+    const Vec3 n3 = cross(p[1] - p[0], p[2] - p[0]);
+    const double longest = std::max({norm(p[1] - p[0]), norm(p[2] - p[1]), norm(p[0] - p[2])});
+    if (!(norm(n3) > 1e-14 * longest * longest) || cv[0] == cv[1] || cv[1] == cv[2] || cv[0] == cv[2]) {
+      ++out.stats.skipped_faces;
+      continue;
+    }
+    ++out.stats.cut_faces;
+    // Local frame: e1 along edge 0, e2 in plane, corners counter-clockwise.
+    const Vec3 e1 = (1 / norm(p[1] - p[0])) * (p[1] - p[0]);
+    const Vec3 nn = (1 / norm(n3)) * n3;
+    const Vec3 e2 = cross(nn, e1);
+    auto to2 = [&](Vec3 q) { return Vec2{dot(q - p[0], e1), dot(q - p[0], e2)}; };
+    const Vec2 q[3] = {to2(p[0]), to2(p[1]), to2(p[2])};
+    const double area2 = cross(q[1] - q[0], q[2] - q[0]);
+    auto bary = [&](Vec2 x) {
+      double l1 = cross(x - q[0], q[2] - q[0]) / area2;  // weight of corner 1
+      double l2 = cross(q[1] - q[0], x - q[0]) / area2;   // weight of corner 2
+      return std::array<double, 3>{1 - l1 - l2, l1, l2};
+    };
+
+    Cdt cdt;
+    VertexHandle corner_h[3];
+    for (int k = 0; k < 3; ++k) {
+      corner_h[k] = cdt.insert(Point2(q[k].x, q[k].y));
+      corner_h[k]->info().id = cv[k];
+    }
+    std::unordered_map<uint32_t, VertexHandle> crossing_h;  // crossing id -> handle
+    for (int k = 0; k < 3; ++k) {
+      VertexHandle prev = corner_h[k];
+      const Vec2 a = q[k], b = q[(k + 1) % 3];
+      for (auto [s, c] : on_edge[k]) {
+        Vec2 x = a + s * (b - a);
+        VertexHandle h = cdt.insert(Point2(x.x, x.y), prev->face());
+        if (h->info().id == kNoFace) h->info().id = crossing_gid[c];
+        crossing_h[c] = h;
+        if (h != prev) cdt.insert_constraint(prev, h);
+        prev = h;
+      }
+      if (prev != corner_h[(k + 1) % 3]) cdt.insert_constraint(prev, corner_h[(k + 1) % 3]);
+    }
+    auto crossing_handle = [&](uint32_t c) -> VertexHandle {
+      if (c >= isolines.crossings.size())
+        throw InvalidInput("cut_mesh: piece refers to crossing " + std::to_string(c));
+      const Crossing& x = isolines.crossings[c];
+      if (x.edge == kNoFace) {
+        for (int k = 0; k < 3; ++k)
+          if (cv[k] == x.vertex) return corner_h[k];
+        throw InvalidInput("cut_mesh: vertex crossing " + std::to_string(c) + " not on face " +
+                           std::to_string(f));
+      }
+      auto it = crossing_h.find(c);
+      if (it == crossing_h.end())
+        throw InvalidInput("cut_mesh: crossing " + std::to_string(c) + " not on face " +
+                           std::to_string(f));
+      return it->second;
+    };
+    // Piece segments: key (lower handle, higher handle) -> (from handle, rank).
+    std::map<std::pair<const void*, const void*>, std::pair<const void*, int>> segments;
+    std::vector<VertexHandle> chain;
+    for (uint32_t i = pb; i < pe; ++i) {
+      const CurvePiece& piece = isolines.pieces[face_pieces[i]];
+      const int rank = iso_rank[piece.iso];
+      chain.clear();
+      const bool closed = piece.begin == kNoFace;
+      if (!closed) chain.push_back(crossing_handle(piece.begin));
+      for (Vec3 x3 : piece.interior) {
+        auto l = bary(to2(x3));
+        const double m = opts.interior_margin;
+        Vec3 pos = x3;
+        if (l[0] < m || l[1] < m || l[2] < m) {
+          for (double& w : l) w = std::max(w, m);
+          double s = l[0] + l[1] + l[2];
+          for (double& w : l) w /= s;
+          pos = l[0] * p[0] + l[1] * p[1] + l[2] * p[2];
+        }
+        Vec2 x = l[0] * q[0] + l[1] * q[1] + l[2] * q[2];
+        VertexHandle h = cdt.insert(Point2(x.x, x.y));
+        if (h->info().id == kNoFace) {
+          h->info().id = uint32_t(gpos.size());
+          gpos.push_back(pos);
+          Recipe r;
+          r.v = {cv[0], cv[1], cv[2]};
+          r.w = l;
+          recipe.push_back(r);
+        }
+        if (chain.empty() || chain.back() != h) chain.push_back(h);
+      }
+      if (!closed) {
+        VertexHandle h = crossing_handle(piece.end);
+        if (chain.back() != h) chain.push_back(h);
+      } else if (chain.size() > 2) {
+        chain.push_back(chain.front());
+      }
+      for (size_t j = 0; j + 1 < chain.size(); ++j) {
+        VertexHandle a = chain[j], b = chain[j + 1];
+        if (a == b) continue;
+        cdt.insert_constraint(a, b);
+        const void* pa = &*a;
+        const void* pbh = &*b;
+        segments[{std::min(pa, pbh), std::max(pa, pbh)}] = {pa, rank};
+      }
+    }
+
+    // New vertices where constraints met.
+    for (auto v = cdt.finite_vertices_begin(); v != cdt.finite_vertices_end(); ++v) {
+      if (v->info().id != kNoFace) continue;
+      ++out.stats.constraint_vertices;
+      Vec2 x{v->point().x(), v->point().y()};
+      auto l = bary(x);
+      v->info().id = uint32_t(gpos.size());
+      gpos.push_back(l[0] * p[0] + l[1] * p[1] + l[2] * p[2]);
+      Recipe r;
+      r.v = {cv[0], cv[1], cv[2]};
+      r.w = l;
+      recipe.push_back(r);
+    }
+
+    // Outside: reachable from the infinite face without crossing a constraint.
+    std::vector<FaceHandle> stack;
+    auto flood = [&](FaceHandle start, int label) {
+      start->info().region = label;
+      stack.assign(1, start);
+      while (!stack.empty()) {
+        FaceHandle fh = stack.back();
+        stack.pop_back();
+        for (int i = 0; i < 3; ++i) {
+          if (fh->is_constrained(i)) continue;
+          FaceHandle nb = fh->neighbor(i);
+          if (nb->info().region != -1) continue;
+          nb->info().region = label;
+          stack.push_back(nb);
+        }
+      }
+    };
+    flood(cdt.infinite_face(), -2);
+    for (auto fit = cdt.all_faces_begin(); fit != cdt.all_faces_end(); ++fit)
+      if (cdt.is_infinite(fit) && fit->info().region == -1) flood(fit, -2);
+    const uint32_t region_base = uint32_t(regions.size());
+    int num_local = 0;
+    for (auto fit = cdt.finite_faces_begin(); fit != cdt.finite_faces_end(); ++fit)
+      if (fit->info().region == -1) flood(fit, num_local++);
+    std::vector<double> best_area(num_local, -1);
+    for (int r = 0; r < num_local; ++r) regions.push_back({uint32_t(f), centroid, -1, false});
+    out.stats.regions += size_t(num_local);
+    for (auto fit = cdt.finite_faces_begin(); fit != cdt.finite_faces_end(); ++fit) {
+      const int r = fit->info().region;
+      if (r < 0) continue;
+      Region& reg = regions[region_base + r];
+      uint32_t g[3];
+      Vec2 x[3];
+      for (int k = 0; k < 3; ++k) {
+        g[k] = fit->vertex(k)->info().id;
+        x[k] = {fit->vertex(k)->point().x(), fit->vertex(k)->point().y()};
+      }
+      tris.push_back({{g[0], g[1], g[2]}, region_base + r});
+      double a = cross(x[1] - x[0], x[2] - x[0]);
+      if (a > best_area[r]) {
+        best_area[r] = a;
+        reg.probe = (1.0 / 3) * (gpos[g[0]] + gpos[g[1]] + gpos[g[2]]);
+      }
+      for (int i = 0; i < 3; ++i) {
+        if (!fit->is_constrained(i)) continue;
+        const void* u = &*fit->vertex(Cdt::ccw(i));
+        const void* w = &*fit->vertex(Cdt::cw(i));
+        auto it = segments.find({std::min(u, w), std::max(u, w)});
+        if (it == segments.end()) continue;
+        // This triangle lies left of u -> w.
+        const int rank = it->second.second;
+        const int band = it->second.first == u ? rank + 1 : rank;
+        if (reg.orient_band < 0) reg.orient_band = band;
+        else if (reg.orient_band != band) reg.conflict = true;
+      }
+    }
+  }
+
+  // Field at the probes of the regions that need (or check) it.
+  std::vector<int> region_band(regions.size(), -1);
+  {
+    std::vector<Vec3> pts;
+    std::vector<uint32_t> faces, which;
+    for (size_t r = 0; r < regions.size(); ++r) {
+      if (regions[r].orient_band >= 0 && !regions[r].conflict) region_band[r] = regions[r].orient_band;
+      if (regions[r].orient_band < 0 || regions[r].conflict || opts.check_with_field) {
+        pts.push_back(regions[r].probe);
+        faces.push_back(regions[r].face);
+        which.push_back(uint32_t(r));
+      }
+    }
+    std::vector<double> vals(pts.size());
+    std::vector<Vec3> grads(pts.size());
+    const size_t batch = 4096;
+    for (size_t s = 0; s < pts.size(); s += batch) {
+      size_t n = std::min(batch, pts.size() - s);
+      field.evaluate({pts.data() + s, n}, {faces.data() + s, n}, {vals.data() + s, n},
+                     {grads.data() + s, n});
+    }
+    for (size_t i = 0; i < which.size(); ++i) {
+      const uint32_t r = which[i];
+      if (!std::isfinite(vals[i])) continue;
+      const int fb = band_of_value(vals[i]);
+      if (region_band[r] < 0) region_band[r] = fb;
+      else if (region_band[r] != fb) ++out.stats.band_mismatches;
+    }
+  }
+
+  // Assemble the bands.
+  out.sorted_isovalues = sorted;
+  out.bands.resize(num_bands);
+  out.band_original_vertex.resize(num_bands);
+  const size_t ng = gpos.size();
+  std::vector<uint32_t> local(ng, kNoFace);
+  std::vector<std::vector<uint32_t>> band_tris(num_bands);
+  for (size_t i = 0; i < tris.size(); ++i) {
+    int b = region_band[tris[i].region];
+    if (b < 0) {
+      ++out.stats.skipped_faces;
+      continue;
+    }
+    band_tris[b].push_back(uint32_t(i));
+  }
+  double min_angle = 180;
+  for (size_t b = 0; b < num_bands; ++b) {
+    TriangleMesh& m = out.bands[b];
+    std::vector<uint32_t>& orig = out.band_original_vertex[b];
+    std::vector<uint32_t> used;
+    for (uint32_t i : band_tris[b])
+      for (uint32_t g : tris[i].g)
+        if (local[g] == kNoFace) {
+          local[g] = 0;
+          used.push_back(g);
+        }
+    std::sort(used.begin(), used.end());
+    for (size_t j = 0; j < used.size(); ++j) local[used[j]] = uint32_t(j);
+    m.positions.reserve(3 * used.size());
+    for (uint32_t g : used) {
+      m.positions.insert(m.positions.end(), {gpos[g].x, gpos[g].y, gpos[g].z});
+      orig.push_back(g < nv ? g : kNoFace);
+    }
+    auto interp = [&](const auto& src, int dim, auto& dst) {
+      if (src.empty()) return;
+      dst.reserve(dim * used.size());
+      for (uint32_t g : used) {
+        const Recipe& r = recipe[g];
+        for (int d = 0; d < dim; ++d) {
+          double s = 0;
+          for (int k = 0; k < 3; ++k)
+            if (r.v[k] != kNoFace && r.w[k] != 0) s += r.w[k] * double(src[size_t(dim) * r.v[k] + d]);
+          dst.push_back(static_cast<typename std::decay_t<decltype(dst)>::value_type>(s));
+        }
+      }
+    };
+    interp(mesh.normals, 3, m.normals);
+    for (size_t j = 0; j < used.size() && !m.normals.empty(); ++j) {
+      if (used[j] < nv) continue;
+      double* n = &m.normals[3 * j];
+      double l = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+      if (l > 0) n[0] /= l, n[1] /= l, n[2] /= l;
+    }
+    interp(mesh.uvs, 2, m.uvs);
+    interp(mesh.colors, 4, m.colors);
+    m.triangles.reserve(3 * band_tris[b].size());
+    for (uint32_t i : band_tris[b]) {
+      const auto& g = tris[i].g;
+      m.triangles.insert(m.triangles.end(), {local[g[0]], local[g[1]], local[g[2]]});
+      min_angle = std::min(min_angle, triangle_min_angle(gpos[g[0]], gpos[g[1]], gpos[g[2]]));
+    }
+    for (uint32_t g : used) local[g] = kNoFace;
+    out.stats.faces_out += m.num_faces();
+    out.stats.area_out += surface_area(m);
+  }
+  out.stats.min_angle_degrees = out.stats.faces_out ? min_angle : 0;
+  out.stats.area_in = surface_area(mesh);
+
+  if (opts.seam_mesh) {
+    TriangleMesh& s = out.seam_mesh;
+    const bool has_n = !mesh.normals.empty(), has_uv = !mesh.uvs.empty(), has_c = !mesh.colors.empty();
+    for (size_t b = 0; b < num_bands; ++b) {
+      const TriangleMesh& m = out.bands[b];
+      const uint32_t base = uint32_t(s.num_vertices());
+      s.positions.insert(s.positions.end(), m.positions.begin(), m.positions.end());
+      if (has_n) s.normals.insert(s.normals.end(), m.normals.begin(), m.normals.end());
+      if (has_uv) s.uvs.insert(s.uvs.end(), m.uvs.begin(), m.uvs.end());
+      if (has_c) s.colors.insert(s.colors.end(), m.colors.begin(), m.colors.end());
+      for (uint32_t v : m.triangles) s.triangles.push_back(base + v);
+      s.num_faces();
+      out.seam_face_band.insert(out.seam_face_band.end(), m.num_faces(), uint32_t(b));
+    }
+  }
+  out.stats.seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return out;
+}
+
+}  // namespace isoslice

@@ -1,0 +1,96 @@
+// Slicing a mesh along its exact, curved isolines (issue 4, core part).
+//
+// Every face that an isoline crosses is split along all of its curve pieces
+// (any number of isovalues and pieces per face): in the face's local 2D frame
+// a constrained Delaunay triangulation is built with the face boundary
+// (corners and every crossing on its edges, in order) and each piece's
+// polyline as constraints. Its regions (triangles joined across
+// unconstrained edges) are each assigned to one band: from the orientation
+// of an adjacent piece (f > c on its left seen from the face normal), with
+// the field at the region's largest triangle's centroid as a check and as the
+// fallback for regions no piece bounds.
+//
+// Conformity: a crossing on a mesh edge is one output vertex shared by every
+// face of that edge, and every face whose edges carry crossings is
+// retriangulated with them, so there are no T-junctions and no cracks. A
+// crossing at a mesh vertex is that vertex itself. Interior curve points are
+// vertices of their face only.
+//
+// Vertex numbering: each band is its own TriangleMesh with compact vertex
+// ids. Its vertices are, in this order, the original vertices it uses (in
+// increasing original id), then the crossings it uses (in crossing order),
+// then interior curve points and other new points. band_original_vertex maps
+// band vertex ids back to original ids (kNoFace for new vertices). Faces not
+// crossed are copied unchanged (same corners, same order) to the band of their
+// values.
+//
+// Attributes (normals, uvs, colors): original vertices keep theirs; a
+// crossing on edge (v0, v1) at t gets the linear interpolation; a point inside
+// a face gets the barycentric interpolation in that face. Interpolated normals
+// are renormalized.
+//
+// Robustness: every face is processed on its own, so open, non-manifold and
+// inconsistently oriented input is fine. Faces entirely at an isovalue (no
+// piece of their own) go to the band of their centroid value. Zero-area faces
+// without crossings are copied; zero-area faces with crossings on their edges,
+// and faces whose value is NaN, are dropped and counted in skipped_faces.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "core/field.h"
+#include "core/isolines.h"
+#include "core/mesh.h"
+
+namespace isoslice {
+
+struct CutOptions {
+  bool seam_mesh = false;          ///< Also build CutResult::seam_mesh and seam_face_band.
+  bool check_with_field = true;    ///< Evaluate the field once per region to check the band
+                                   ///< derived from the piece orientation (counted in
+                                   ///< stats.band_mismatches). Regions no piece bounds are
+                                   ///< always decided by the field.
+  double interior_margin = 1e-9;   ///< Interior curve points are kept at least this
+                                   ///< barycentric distance inside their face.
+};
+
+struct CutResult {
+  /// bands[b]: the faces with c_{b-1} <= f <= c_b for the sorted, distinct
+  /// isovalues c_0 < ... < c_{k-1} (c_{-1} = -inf, c_k = +inf). For one
+  /// isovalue: bands[0] = below, bands[1] = above.
+  std::vector<TriangleMesh> bands;
+  /// band_original_vertex[b][v]: the input vertex of band vertex v, or
+  /// kNoFace for a vertex the cut created.
+  std::vector<std::vector<uint32_t>> band_original_vertex;
+  /// Sorted distinct isovalues; band b lies between sorted_isovalues[b-1] and [b].
+  std::vector<double> sorted_isovalues;
+  /// If CutOptions::seam_mesh: all bands in one mesh (bands concatenated, so
+  /// vertices on a seam appear once per band) and the band of each face.
+  TriangleMesh seam_mesh;
+  std::vector<uint32_t> seam_face_band;
+
+  struct Stats {
+    size_t faces_in = 0;        ///< Input faces.
+    size_t faces_out = 0;       ///< Output triangles over all bands.
+    size_t cut_faces = 0;       ///< Input faces retriangulated (pieces or crossings on edges).
+    size_t skipped_faces = 0;   ///< Dropped: zero area with crossings, or NaN value.
+    size_t regions = 0;         ///< Regions of the retriangulated faces.
+    size_t band_mismatches = 0; ///< Regions whose orientation band the field disagrees with.
+    size_t constraint_vertices = 0;  ///< Vertices created where constraints met (should be 0).
+    double min_angle_degrees = 0;    ///< Smallest angle over the output triangles.
+    double area_in = 0, area_out = 0;
+    double seconds = 0;         ///< Wall time of cut_mesh.
+  } stats;
+};
+
+/// Cuts `mesh` along the curve pieces of `isolines` (which must come from
+/// extract_isolines on this mesh) into one mesh per band. `field` is the
+/// field the isolines were extracted from; it decides the band of uncrossed
+/// faces and checks the others. Throws InvalidInput for an invalid mesh or
+/// isolines that do not fit it.
+CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, const Field& field,
+                   const CutOptions& opts = {});
+
+}  // namespace isoslice
