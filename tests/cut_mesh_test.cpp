@@ -269,6 +269,45 @@ TEST(CutMesh, FaceEntirelyAtTheIsovalueGoesToOneBand) {
   EXPECT_NEAR(s.cut.stats.area_out, 4.0, 1e-12);
 }
 
+TEST(CutMesh, CurveAlongMeshEdgesSplitsAtThoseEdges) {
+  // x = 0 runs along grid lines: every crossing is a vertex, no face is split.
+  TriangleMesh grid = make_grid(-1, -1, 1, 1, 8, 8);
+  Sliced s = slice(grid, "x", {0.0});
+  ASSERT_EQ(s.cut.bands.size(), 2u);
+  EXPECT_EQ(s.cut.stats.faces_out, grid.num_faces());
+  EXPECT_EQ(s.cut.bands[0].num_faces(), grid.num_faces() / 2);
+  EXPECT_EQ(s.cut.bands[1].num_faces(), grid.num_faces() / 2);
+  for (size_t b = 0; b < 2; ++b) {
+    const TriangleMesh& m = s.cut.bands[b];
+    for (size_t v = 0; v < m.num_vertices(); ++v) {
+      EXPECT_NE(s.cut.band_original_vertex[b][v], kNoFace);
+      const double x = m.vertex(v).x;
+      EXPECT_TRUE(b == 0 ? x <= 0 : x >= 0) << "band " << b << " vertex " << v;
+    }
+  }
+}
+
+TEST(CutMesh, CurveThroughAVertexUsesThatVertex) {
+  // x + 2y = 0 passes through the grid vertices (0, 0), (1, -0.5) and (-1, 0.5).
+  TriangleMesh grid = make_grid(-1, -1, 1, 1, 4, 4);
+  Sliced s = slice(grid, "x + 2*y", {0.0});
+  size_t vertex_crossings = 0;
+  for (const Crossing& c : s.iso.crossings) vertex_crossings += c.edge == kNoFace;
+  EXPECT_GT(vertex_crossings, 0u);
+  EXPECT_NEAR(s.cut.stats.area_out, 4.0, 1e-12);
+  // Seam is the same from both sides.
+  auto inner = [](const std::multiset<Segment>& all) {
+    std::multiset<Segment> out;
+    for (const Segment& e : all) {
+      auto [ax, ay, az] = e.first;
+      auto [bx, by, bz] = e.second;
+      if (!((ax == bx && std::abs(ax) == 1) || (ay == by && std::abs(ay) == 1))) out.insert(e);
+    }
+    return out;
+  };
+  EXPECT_EQ(inner(boundary(s.cut.bands[0])), inner(boundary(s.cut.bands[1])));
+}
+
 TEST(CutMesh, OpenGridIsCutWithoutCracks) {
   TriangleMesh grid = make_grid(0, 0, 1, 1, 10, 10);
   Sliced s = slice(grid, "x + 0.2*sin(7*y)", {0.5});
