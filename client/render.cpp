@@ -155,7 +155,7 @@ void set_color(cairo_t* cr, RenderColor c, double alpha = 1.0) {
   cairo_set_source_rgba(cr, c.r, c.g, c.b, alpha);
 }
 
-/// Strokes the run of points [begin, end) of `pts` (image space) as one path.
+/// Strokes `pts` (image space) as one open path.
 void stroke_run(cairo_t* cr, const std::vector<Vec3>& pts) {
   if (pts.size() < 2) return;
   cairo_move_to(cr, pts[0].x, pts[0].y);
