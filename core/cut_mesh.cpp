@@ -309,6 +309,87 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
       recipe.push_back(r);
     }
 
+    // Quality: Steiner points at circumcentres of thin triangles, strictly
+    // inside the face and encroaching no constrained segment, so the face
+    // boundary (shared with the neighbours) and the curves stay as they are.
+    if (opts.min_angle_degrees > 0) {
+      const double target = opts.min_angle_degrees;
+      const size_t budget = size_t(opts.steiner_budget * double(cdt.number_of_vertices()));
+      auto pt = [](VertexHandle v) { return Vec2{v->point().x(), v->point().y()}; };
+      auto encroaches = [&](FaceHandle fh, Vec2 x) {
+        for (int i = 0; i < 3; ++i) {
+          if (!fh->is_constrained(i)) continue;
+          Vec2 a = pt(fh->vertex(Cdt::ccw(i))), b = pt(fh->vertex(Cdt::cw(i)));
+          if (dot(a - x, b - x) <= 0) return true;
+        }
+        return false;
+      };
+      size_t inserted = 0;
+      std::vector<std::pair<Point2, double>> candidates;  // circumcentre, angle to beat
+      auto min_angle_2d = [&](FaceHandle fh) {
+        Vec2 x[3] = {pt(fh->vertex(0)), pt(fh->vertex(1)), pt(fh->vertex(2))};
+        double a = 180;
+        for (int k = 0; k < 3; ++k) {
+          Vec2 u = x[(k + 1) % 3] - x[k], v = x[(k + 2) % 3] - x[k];
+          a = std::min(a, std::atan2(std::abs(cross(u, v)), dot(u, v)) * 180 / M_PI);
+        }
+        return a;
+      };
+      for (int pass = 0; pass < opts.refine_passes && inserted < budget; ++pass) {
+        candidates.clear();
+        for (auto fit = cdt.finite_faces_begin(); fit != cdt.finite_faces_end(); ++fit) {
+          Vec2 x[3] = {pt(fit->vertex(0)), pt(fit->vertex(1)), pt(fit->vertex(2))};
+          auto lc = bary((1.0 / 3) * (x[0] + x[1] + x[2]));
+          if (lc[0] <= 0 || lc[1] <= 0 || lc[2] <= 0) continue;  // outside sliver
+          const double a = min_angle_2d(fit);
+          if (a >= target) continue;
+          const Point2 cc = CGAL::circumcenter(fit->vertex(0)->point(), fit->vertex(1)->point(),
+                                               fit->vertex(2)->point());
+          if (!encroaches(fit, {cc.x(), cc.y()})) candidates.push_back({cc, a});
+        }
+        if (candidates.empty()) break;
+        FaceHandle hint;
+        for (const auto& [cc, beat] : candidates) {
+          if (inserted >= budget) break;
+          const Vec2 x{cc.x(), cc.y()};
+          auto l = bary(x);
+          const double m = 1e-6;
+          if (!(std::isfinite(x.x) && std::isfinite(x.y) && l[0] > m && l[1] > m && l[2] > m)) continue;
+          FaceHandle loc = cdt.locate(cc, hint);
+          if (loc == FaceHandle() || cdt.is_infinite(loc) || encroaches(loc, x)) continue;
+          bool ok = true;
+          for (int i = 0; ok && i < 3; ++i)
+            if (!cdt.is_infinite(loc->neighbor(i)) && encroaches(loc->neighbor(i), x)) ok = false;
+          if (!ok) continue;
+          VertexHandle h = cdt.insert(cc, loc);
+          hint = h->face();
+          if (h->info().id != kNoFace) continue;  // an existing vertex
+          // Keep the point only if every triangle around it beats the one it fixes.
+          bool better = true;
+          auto fc = cdt.incident_faces(h), done = fc;
+          do {
+            if (cdt.is_infinite(fc) || min_angle_2d(fc) < beat) better = false;
+          } while (better && ++fc != done);
+          if (!better) {
+            cdt.remove(h);
+            hint = FaceHandle();  // the hint may be gone
+            continue;
+          }
+          hint = h->face();
+          {
+            h->info().id = uint32_t(gpos.size());
+            gpos.push_back(l[0] * p[0] + l[1] * p[1] + l[2] * p[2]);
+            Recipe r;
+            r.v = {cv[0], cv[1], cv[2]};
+            r.w = l;
+            recipe.push_back(r);
+            ++out.stats.steiner_points;
+          }
+          ++inserted;
+        }
+      }
+    }
+
     // Outside: reachable from the infinite face without crossing a constraint.
     std::vector<FaceHandle> stack;
     auto flood = [&](FaceHandle start, int label) {

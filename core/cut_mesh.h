@@ -54,6 +54,14 @@ struct CutOptions {
                                    ///< always decided by the field.
   double interior_margin = 1e-9;   ///< Interior curve points are kept at least this
                                    ///< barycentric distance inside their face.
+  double min_angle_degrees = 20;   ///< Quality: thinner triangles of a split face get a
+                                   ///< Steiner point at their circumcentre when it lies
+                                   ///< strictly inside the face and encroaches no boundary
+                                   ///< or curve segment (which are never split). 0 = off.
+  double steiner_budget = 1.0;     ///< At most this many Steiner points per vertex of a
+                                   ///< split face's triangulation.
+  int refine_passes = 3;           ///< Rounds of that refinement (each inserts the
+                                   ///< circumcentres of all thin triangles at once).
 };
 
 struct CutResult {
@@ -79,6 +87,7 @@ struct CutResult {
     size_t regions = 0;         ///< Regions of the retriangulated faces.
     size_t band_mismatches = 0; ///< Regions whose orientation band the field disagrees with.
     size_t constraint_vertices = 0;  ///< Vertices created where constraints met (should be 0).
+    size_t steiner_points = 0;  ///< Quality points added inside split faces.
     double min_angle_degrees = 0;    ///< Smallest angle over the output triangles.
     double area_in = 0, area_out = 0;
     double seconds = 0;         ///< Wall time of cut_mesh.

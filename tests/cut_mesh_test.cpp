@@ -73,6 +73,36 @@ TEST(CutMesh, AreasOfAllBandsSumToTheInputArea) {
   EXPECT_EQ(s.cut.stats.skipped_faces, 0u);
 }
 
+size_t thin_triangles(const CutResult& cut, double degrees) {
+  size_t n = 0;
+  for (const TriangleMesh& m : cut.bands)
+    for (size_t t = 0; t < m.num_faces(); ++t) {
+      Vec3 p[3] = {m.vertex(m.corner(t, 0)), m.vertex(m.corner(t, 1)), m.vertex(m.corner(t, 2))};
+      for (int k = 0; k < 3; ++k) {
+        Vec3 u = p[(k + 1) % 3] - p[k], v = p[(k + 2) % 3] - p[k];
+        if (std::atan2(norm(cross(u, v)), dot(u, v)) * 180 / M_PI < degrees) {
+          ++n;
+          break;
+        }
+      }
+    }
+  return n;
+}
+
+TEST(CutMesh, SteinerPointsReduceThinTrianglesAndKeepTheArea) {
+  TriangleMesh torus = make_torus(1, 0.4, 32, 16);
+  CutOptions plain;
+  plain.min_angle_degrees = 0;
+  Sliced a = slice(torus, "sin(3*x) + cos(2*y) + z", {0.2}, plain);
+  Sliced b = slice(torus, "sin(3*x) + cos(2*y) + z", {0.2});
+  EXPECT_EQ(a.cut.stats.steiner_points, 0u);
+  EXPECT_GT(b.cut.stats.steiner_points, 0u);
+  EXPECT_LT(thin_triangles(b.cut, 5), thin_triangles(a.cut, 5));
+  EXPECT_GE(b.cut.stats.min_angle_degrees, a.cut.stats.min_angle_degrees - 1e-12);
+  EXPECT_NEAR(b.cut.stats.area_out, b.cut.stats.area_in, 1e-10 * b.cut.stats.area_in);
+  EXPECT_EQ(boundary(b.cut.bands[0]), boundary(b.cut.bands[1]));
+}
+
 TEST(CutMesh, EveryOutputFaceLiesInItsBand) {
   TriangleMesh grid = make_grid(-1, -1, 1, 1, 20, 20);
   const std::string expr = "x^2 + y^2 + 0.3*sin(5*x)";
