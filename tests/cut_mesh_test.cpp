@@ -10,6 +10,7 @@
 #include <set>
 #include <tuple>
 
+#include "core/errors.h"
 #include "core/fields/builtins.h"
 #include "core/fields/expression.h"
 #include "core/isolines.h"
@@ -387,6 +388,22 @@ TEST(CutMesh, DegenerateAndEmptyInputDoNotCrash) {
   TriangleMesh empty;
   Sliced e = slice(empty, "x", {0.5});
   EXPECT_EQ(e.cut.stats.faces_out, 0u);
+}
+
+TEST(CutMesh, FacesWhereTheFieldIsUndefinedAreDroppedAndCounted) {
+  TriangleMesh grid = make_grid(-1, -1, 1, 1, 8, 8);
+  Sliced s = slice(grid, "log(x + 0.55)", {-0.2});
+  EXPECT_GT(s.cut.stats.skipped_faces, 0u);
+  EXPECT_LT(s.cut.stats.area_out, 4.0);
+  EXPECT_GT(s.cut.bands[0].num_faces(), 0u);
+  EXPECT_GT(s.cut.bands[1].num_faces(), 0u);
+}
+
+TEST(CutMesh, IsolinesOfAnotherMeshAreRejected) {
+  TriangleMesh big = make_grid(-1, -1, 1, 1, 8, 8), small = make_grid(-1, -1, 1, 1, 2, 2);
+  auto field = make_expression_field("x + 0.1*y");
+  IsolineResult r = extract_isolines(big, *field, std::vector<double>{0.05});
+  EXPECT_THROW(cut_mesh(small, r, *field), InvalidInput);
 }
 
 }  // namespace
