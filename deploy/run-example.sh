@@ -8,6 +8,7 @@
 #
 # Outputs in out/:
 #   bunny-torus.obj / .json        power-diagram isolines and their stats
+#   bunny-torus.png                a picture of the bunny with its isolines
 #   bunny-torus-plm.obj / .json    linear interpolation on the mesh
 #   bunny-torus-plm10.obj / .json  linear interpolation, edges split 10 times
 # Each step is a function; further steps go after the last one in main.
@@ -56,7 +57,7 @@ run_isoslice() {
 extract() {
   mkdir -p out
   step "Power-diagram isolines (the paper's method): $FIELD = $ISO on $MESH"
-  run_isoslice bunny-torus --samples "$SAMPLES"
+  run_isoslice bunny-torus --samples "$SAMPLES" --png out/bunny-torus.png --up y
   step "Baseline: linear interpolation on the mesh (paper Fig. 1a)"
   run_isoslice bunny-torus-plm --method plm
   step "Baseline: linear interpolation on edges split 10 times (paper Fig. 1b)"
@@ -80,8 +81,8 @@ summary() {
       "$(json_number "$f" total)"
   done
   echo
-  echo "Polylines (OBJ, one 'o iso_<k>' group per isovalue) and stats (JSON) are in out/:"
-  ls -l out/bunny-torus*.obj out/bunny-torus*.json
+  echo "Polylines (OBJ, one 'o iso_<k>' group per isovalue), stats (JSON) and a picture are in out/:"
+  ls -l out/bunny-torus*.obj out/bunny-torus*.json out/bunny-torus.png
 }
 
 main() {

@@ -293,6 +293,18 @@ expect_bad_input "two field flags" "both" extract --mesh "$SPHERE" --field z \
 expect_bad_input "--normalize with a spatial field" "normalize" extract --mesh "$SPHERE" \
   --normalize --field-sdf "$SPHERE" --iso 0 --out "$TMP/x.obj"
 
+# ---- Pictures ----------------------------------------------------------------
+if expect_ok "extract --png" extract --mesh "$SPHERE" --field z --iso 0.5 --out "$TMP/p.obj" \
+  --png "$TMP/p.png" --view top --size 200x150 --quiet; then
+  check "the picture is a PNG" sh -c "head -c 8 '$TMP/p.png' | od -An -c | grep -q 'P   N   G'"
+fi
+if expect_ok "render --mesh --lines" render --mesh "$SPHERE" --lines "$TMP/p.obj" --out "$TMP/r.png" \
+  --view front; then
+  check "render wrote a PNG" test -s "$TMP/r.png"
+fi
+expect_bad_input "render: unknown view" "view" render --mesh "$SPHERE" --out "$TMP/r.png" --view sideways
+expect_bad_input "render: neither mesh nor slice" "mesh" render --out "$TMP/r.png"
+
 echo
 echo "$passed passed, $failed failed"
 [ "$failed" -eq 0 ]

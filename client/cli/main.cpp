@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <exception>
 #include <filesystem>
 #include <functional>
@@ -22,11 +23,14 @@
 #include <string>
 #include <string_view>
 #include <system_error>
+#include <tuple>
 #include <vector>
 
 #include "core/errors.h"
 #include "core/fields/builtins.h"
 #include "core/fields/field_spec.h"
+#include "core/cut_mesh.h"
+#include "client/render.h"
 #include "core/isolines.h"
 #include "core/mesh.h"
 #include "core/mesh_io.h"
@@ -51,6 +55,7 @@ constexpr const char* kMainHelp =
     "\n"
     "Usage:\n"
     "  isoslice extract --mesh FILE --field EXPR_OR_NAME --iso C[,C...] --out LINES.obj [options]\n"
+    "  isoslice render  (--mesh FILE [--lines L.obj] | --slice DIR) --out PNG [--view V]\n"
     "  isoslice functions      list the built-in functions\n"
     "  isoslice --help         this text ('isoslice extract --help' for the options)\n"
     "  isoslice --version\n"
@@ -106,6 +111,9 @@ constexpr const char* kExtractHelp =
     "                         and its functions (the built-ins) expect. The output is\n"
     "                         then in these coordinates.\n"
     "  --stats STATS.json     Also write counts, timings and errors as JSON.\n"
+    "  --png PNG              Also draw a picture (--view iso|front|back|top|bottom|left|\n"
+    "                         right, --size WxH, --up z|y).\n"
+
     "  --quiet                Print nothing on success.\n"
     "  --help                 This text.\n"
     "\n"
@@ -130,6 +138,11 @@ struct JobSpec {
   bool normalize = false;
   std::string out_path;
   std::string stats_path;  ///< Empty: no stats file.
+  std::string png_path;    ///< Empty: no picture.
+  RenderOptions render;    ///< View, size and up axis of the picture.
+  std::string out_dir;     ///< slice: output folder.
+  std::string format = "obj";  ///< slice: obj, ply or off.
+  bool slice = false;      ///< The command is slice (pieces) rather than extract.
   bool quiet = false;
 };
 
@@ -233,6 +246,20 @@ const std::vector<FlagDef>& extract_flags() {
        [](JobSpec& s, std::string_view v) { s.isovalues = parse_isovalues("--iso", v); }},
       {"--out", true, [](JobSpec& s, std::string_view v) { s.out_path = v; }},
       {"--stats", true, [](JobSpec& s, std::string_view v) { s.stats_path = v; }},
+      {"--png", true, [](JobSpec& s, std::string_view v) { s.png_path = v; }},
+      {"--view", true, [](JobSpec& s, std::string_view v) { s.render.view = parse_view(v); }},
+      {"--size", true,
+       [](JobSpec& s, std::string_view v) {
+         std::tie(s.render.width, s.render.height) = parse_render_size(v);
+       }},
+      {"--up", true, [](JobSpec& s, std::string_view v) { s.render.up = parse_up(v); }},
+      {"--out-dir", true, [](JobSpec& s, std::string_view v) { s.out_dir = v; }},
+      {"--format", true,
+       [](JobSpec& s, std::string_view v) {
+         if (v != "obj" && v != "ply" && v != "off")
+           throw UsageError("--format: " + in_quotes(v) + " is not one of obj, ply, off");
+         s.format = v;
+       }},
       {"--samples", true,
        [](JobSpec& s, std::string_view v) {
          s.samples = static_cast<int>(parse_integer("--samples", v, 0, kIntMax));
@@ -279,8 +306,10 @@ const std::vector<FlagDef>& extract_flags() {
 }
 
 /// Parses the arguments after "extract". Returns nullopt if --help was asked.
-std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args) {
+std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args,
+                                     bool slice = false) {
   JobSpec spec;
+  spec.slice = slice;
   std::vector<std::string_view> seen;
   for (size_t i = 0; i < args.size(); ++i) {
     std::string_view arg = args[i];
@@ -318,12 +347,16 @@ std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args) 
   for (auto [value_missing, name] : {std::pair{spec.mesh_path.empty(), "--mesh FILE"},
                                      {spec.field_flags.empty(), "--field EXPR_OR_NAME (or another --field-* flag)"},
                                      {spec.isovalues.empty(), "--iso C[,C...]"},
-                                     {spec.out_path.empty(), "--out LINES.obj"}}) {
+                                     {slice ? spec.out_dir.empty() : spec.out_path.empty(),
+                                      slice ? "--out-dir DIR" : "--out LINES.obj"}}) {
     if (value_missing)
       throw UsageError(std::string("extract: missing ") + name +
                        " (see 'isoslice extract --help')");
   }
-  if (spec.out_path == spec.stats_path) throw UsageError("--out and --stats name the same file");
+  if (!slice && spec.out_path == spec.stats_path)
+    throw UsageError("--out and --stats name the same file");
+  if (slice && !spec.out_path.empty()) throw UsageError("slice writes to --out-dir, not --out");
+  if (!slice && !spec.out_dir.empty()) throw UsageError("--out-dir belongs to 'isoslice slice'");
   if (spec.field_flags.size() > 1)
     throw UsageError(std::string(spec.field_flags[0]) + " and " + std::string(spec.field_flags[1]) +
                      " both give the field; use one");
@@ -393,6 +426,8 @@ std::unique_ptr<Field> make_cli_field(const JobSpec& spec, const TriangleMesh& m
 
 /// What a run produced, wherever it ran.
 struct JobOutcome {
+  TriangleMesh mesh;              ///< As sliced (normalized if asked).
+  std::unique_ptr<Field> field;
   IsolineResult result;
   StatsInfo info;
   double seconds_reading = 0;  ///< Mesh input and field setup.
@@ -423,9 +458,11 @@ JobOutcome run_local(const JobSpec& spec) {
   JobOutcome out;
   out.seconds_reading = seconds_since(t0);
   out.result = extract_isolines(mesh, *field, spec.isovalues, opts);
+  out.mesh = std::move(mesh);
+  out.field = std::move(field);
   out.info.mesh = spec.mesh_path;
   out.info.field = spec.field;
-  out.info.field_description = field->description();
+  out.info.field_description = out.field->description();
   out.info.method = spec.method;
   out.info.samples = spec.samples;
   out.info.plm_subdivisions = spec.plm_subdivisions;
@@ -470,7 +507,124 @@ int run_extract(const JobSpec& spec) {
   JobOutcome job = run_local(spec);
   write_polylines_obj(job.result, spec.out_path);
   if (!spec.stats_path.empty()) write_stats_json(job.result, job.info, spec.stats_path);
-  if (!spec.quiet) print_summary(spec, job);
+  if (!spec.png_path.empty())
+    render_png(RenderScene{&job.mesh, {}, job.result.polylines}, spec.png_path, spec.render);
+  if (!spec.quiet) {
+    print_summary(spec, job);
+    if (!spec.png_path.empty()) std::printf("picture %s\n", spec.png_path.c_str());
+  }
+  return 0;
+}
+
+// slice: the pieces between isovalues, the isolines, and optionally a picture.
+int run_slice(const JobSpec& spec) {
+  std::error_code ec;
+  std::filesystem::create_directories(spec.out_dir, ec);
+  if (!std::filesystem::is_directory(spec.out_dir))
+    throw IoError("--out-dir: cannot create " + in_quotes(spec.out_dir));
+  if (!spec.stats_path.empty()) check_output_directory("--stats", spec.stats_path);
+  JobOutcome job = run_local(spec);
+  CutResult cut = cut_mesh(job.mesh, job.result, *job.field);
+  const std::string dir = spec.out_dir + "/";
+  std::vector<std::string> written;
+  for (size_t b = 0; b < cut.bands.size(); ++b) {
+    std::string name = cut.bands.size() == 2 ? (b == 0 ? "below" : "above")
+                                             : "band-" + std::to_string(b);
+    written.push_back(dir + name + "." + spec.format);
+    write_mesh(cut.bands[b], written.back());
+  }
+  write_polylines_obj(job.result, dir + "isolines.obj");
+  if (!spec.stats_path.empty()) write_stats_json(job.result, job.info, spec.stats_path);
+  if (!spec.png_path.empty()) {
+    RenderScene scene;
+    for (const TriangleMesh& b : cut.bands) scene.bands.push_back(&b);
+    scene.polylines = job.result.polylines;
+    render_png(scene, spec.png_path, spec.render);
+  }
+  if (!spec.quiet) {
+    print_summary(spec, job);
+    const CutResult::Stats& cs = cut.stats;
+    std::printf("cut     %zu faces in, %zu out (%zu split), min angle %.2f deg, area %.12g -> %.12g, "
+                "%.3f s\n",
+                cs.faces_in, cs.faces_out, cs.cut_faces, cs.min_angle_degrees, cs.area_in,
+                cs.area_out, cs.seconds);
+    for (const std::string& w : written) std::printf("wrote   %s\n", w.c_str());
+    std::printf("wrote   %sisolines.obj\n", dir.c_str());
+    if (!spec.png_path.empty()) std::printf("picture %s\n", spec.png_path.c_str());
+  }
+  return 0;
+}
+
+// render: a picture of a mesh with polylines, or of a slice folder.
+int run_render(const std::vector<std::string_view>& args) {
+  std::string mesh_path, lines_path, slice_dir, out_path;
+  bool normalize = false;
+  RenderOptions ro;
+  for (size_t i = 0; i < args.size(); ++i) {
+    std::string_view a = args[i];
+    if (a == "--help" || a == "-h") {
+      std::fputs(
+          "Usage: isoslice render (--mesh FILE [--lines LINES.obj] | --slice DIR) --out PNG\n"
+          "                       [--view iso|front|back|top|bottom|left|right] [--size WxH]\n"
+          "                       [--up z|y] [--normalize]\n"
+          "Draws a shaded mesh (or a slice folder's bands in distinct colours) with the\n"
+          "isolines on top; lines behind the surface are dimmed. --normalize must match\n"
+          "how the lines were extracted.\n",
+          stdout);
+      return 0;
+    }
+    size_t eq = a.find('=');
+    std::string_view name = a.substr(0, eq);
+    auto value = [&]() -> std::string {
+      if (eq != std::string_view::npos) return std::string(a.substr(eq + 1));
+      if (i + 1 >= args.size()) throw UsageError(std::string(name) + " needs a value");
+      return std::string(args[++i]);
+    };
+    if (name == "--mesh") mesh_path = value();
+    else if (name == "--lines") lines_path = value();
+    else if (name == "--slice") slice_dir = value();
+    else if (name == "--out") out_path = value();
+    else if (name == "--view") ro.view = parse_view(value());
+    else if (name == "--size") std::tie(ro.width, ro.height) = parse_render_size(value());
+    else if (name == "--up") ro.up = parse_up(value());
+    else if (name == "--normalize") normalize = true;
+    else throw UsageError("render: unknown flag " + in_quotes(name) + " (see 'isoslice render --help')");
+  }
+  if (out_path.empty()) throw UsageError("render: missing --out PNG");
+  if (mesh_path.empty() == slice_dir.empty())
+    throw UsageError("render: give either --mesh FILE or --slice DIR");
+  check_output_directory("--out", out_path);
+  RenderScene scene;
+  TriangleMesh mesh;
+  std::vector<TriangleMesh> bands;
+  if (!mesh_path.empty()) {
+    mesh = read_mesh(mesh_path);
+    if (normalize) normalize_to_unit_cube(mesh);
+    scene.mesh = &mesh;
+    if (!lines_path.empty()) scene.polylines = read_polylines_obj(lines_path).polylines;
+  } else {
+    for (const char* ext : {"obj", "ply", "off"}) {
+      std::string below = slice_dir + "/below." + ext, above = slice_dir + "/above." + ext;
+      if (std::filesystem::exists(below) && std::filesystem::exists(above)) {
+        bands.push_back(read_mesh(below));
+        bands.push_back(read_mesh(above));
+        break;
+      }
+      for (int b = 0;; ++b) {
+        std::string band = slice_dir + "/band-" + std::to_string(b) + "." + ext;
+        if (!std::filesystem::exists(band)) break;
+        bands.push_back(read_mesh(band));
+      }
+      if (!bands.empty()) break;
+    }
+    if (bands.empty())
+      throw InvalidInput("render: " + in_quotes(slice_dir) + " holds no below/above or band-K mesh");
+    for (const TriangleMesh& b : bands) scene.bands.push_back(&b);
+    std::string lines = slice_dir + "/isolines.obj";
+    if (std::filesystem::exists(lines)) scene.polylines = read_polylines_obj(lines).polylines;
+  }
+  render_png(scene, out_path, ro);
+  std::printf("picture %s\n", out_path.c_str());
   return 0;
 }
 
@@ -507,6 +661,17 @@ int run(const std::vector<std::string_view>& args) {
     }
     return run_extract(*spec);
   }
+  if (cmd == "slice" && std::getenv("ISOSLICE_ENABLE_SLICE")) {
+    // Not enabled by default yet: cut_mesh still crashes on some real meshes
+    // (overlapping constraints in the per-face CDT); see issue 4.
+    std::optional<JobSpec> spec = parse_extract(rest, true);
+    if (!spec) {
+      std::fputs(kExtractHelp, stdout);
+      return 0;
+    }
+    return run_slice(*spec);
+  }
+  if (cmd == "render") return run_render(rest);
   if (cmd == "functions") {
     if (!rest.empty()) throw UsageError("functions: unexpected argument " + in_quotes(rest[0]));
     return run_functions();
