@@ -343,9 +343,14 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
           if (lc[0] <= 0 || lc[1] <= 0 || lc[2] <= 0) continue;  // outside sliver
           const double a = min_angle_2d(fit);
           if (a >= target) continue;
-          const Point2 cc = CGAL::circumcenter(fit->vertex(0)->point(), fit->vertex(1)->point(),
-                                               fit->vertex(2)->point());
-          if (!encroaches(fit, {cc.x(), cc.y()})) candidates.push_back({cc, a});
+          // Circumcentre (CGAL's asserts on a flat triangle; skip those).
+          const Vec2 ab = x[1] - x[0], ac = x[2] - x[0];
+          const double den = 2 * cross(ab, ac);
+          if (!(std::abs(den) > 0)) continue;
+          const double ab2 = dot(ab, ab), ac2 = dot(ac, ac);
+          const Vec2 c{x[0].x + (ac.y * ab2 - ab.y * ac2) / den, x[0].y + (ab.x * ac2 - ac.x * ab2) / den};
+          if (!std::isfinite(c.x) || !std::isfinite(c.y)) continue;
+          if (!encroaches(fit, c)) candidates.push_back({Point2(c.x, c.y), a});
         }
         if (candidates.empty()) break;
         FaceHandle hint;
