@@ -199,6 +199,8 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
       continue;
     }
     ++out.stats.cut_faces;
+    const size_t tris_before = tris.size(), regions_before = regions.size();
+    try {
     // Local frame: e1 along edge 0, e2 in plane, corners counter-clockwise.
     const Vec3 e1 = (1 / norm(p[1] - p[0])) * (p[1] - p[0]);
     const Vec3 nn = (1 / norm(n3)) * n3;
@@ -450,6 +452,14 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
         if (reg.orient_band < 0) reg.orient_band = band;
         else if (reg.orient_band != band) reg.conflict = true;
       }
+    }
+    } catch (const CGAL::Failure_exception&) {
+      // A CGAL precondition failed on this face's constraints (should not
+      // happen): drop the face rather than the whole cut, and count it.
+      tris.resize(tris_before);
+      regions.resize(regions_before);
+      ++out.stats.failed_faces;
+      ++out.stats.skipped_faces;
     }
   }
 

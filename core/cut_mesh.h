@@ -33,7 +33,8 @@
 // inconsistently oriented input is fine. Faces entirely at an isovalue (no
 // piece of their own) go to the band of their centroid value. Zero-area faces
 // without crossings are copied; zero-area faces with crossings on their edges,
-// and faces whose value is NaN, are dropped and counted in skipped_faces.
+// faces whose value is NaN, and faces whose constraints CGAL rejects (never
+// seen; stats.failed_faces) are dropped and counted in skipped_faces.
 #pragma once
 
 #include <cstddef>
@@ -88,6 +89,8 @@ struct CutResult {
     size_t band_mismatches = 0; ///< Regions whose orientation band the field disagrees with.
     size_t constraint_vertices = 0;  ///< Vertices created where constraints met (should be 0).
     size_t steiner_points = 0;  ///< Quality points added inside split faces.
+    size_t failed_faces = 0;    ///< Split faces dropped because CGAL rejected their
+                                ///< constraints (also in skipped_faces; should be 0).
     double min_angle_degrees = 0;    ///< Smallest angle over the output triangles.
     double area_in = 0, area_out = 0;
     double seconds = 0;         ///< Wall time of cut_mesh.
