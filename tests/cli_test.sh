@@ -305,6 +305,26 @@ fi
 expect_bad_input "render: unknown view" "view" render --mesh "$SPHERE" --out "$TMP/r.png" --view sideways
 expect_bad_input "render: neither mesh nor slice" "mesh" render --out "$TMP/r.png"
 
+# ---- Slicing -----------------------------------------------------------------
+if expect_ok "slice one isovalue" slice --mesh "$SPHERE" --field z --iso 0.2 --out-dir "$TMP/sl1" \
+  --png "$TMP/sl1.png" --quiet; then
+  check "below.obj written" test -s "$TMP/sl1/below.obj"
+  check "above.obj written" test -s "$TMP/sl1/above.obj"
+  check "isolines.obj written" grep -qx "o iso_0" "$TMP/sl1/isolines.obj"
+  check "slice picture written" test -s "$TMP/sl1.png"
+fi
+if expect_ok "slice three isovalues as PLY" slice --mesh "$SPHERE" --field z --iso -0.5,0,0.5 \
+  --out-dir "$TMP/sl3" --format ply --quiet; then
+  check "band-0 .. band-3 written" test -s "$TMP/sl3/band-0.ply" -a -s "$TMP/sl3/band-3.ply"
+  if expect_ok "render a slice folder" render --slice "$TMP/sl3" --out "$TMP/sl3.png"; then
+    check "slice render wrote a PNG" test -s "$TMP/sl3.png"
+  fi
+fi
+expect_bad_input "slice needs --out-dir" "out-dir" slice --mesh "$SPHERE" --field z --iso 0 \
+  --out "$TMP/x.obj"
+expect_bad_input "slice: bad --format" "format" slice --mesh "$SPHERE" --field z --iso 0 \
+  --out-dir "$TMP/sl4" --format stl
+
 echo
 echo "$passed passed, $failed failed"
 [ "$failed" -eq 0 ]

@@ -56,6 +56,8 @@ constexpr const char* kMainHelp =
     "Usage:\n"
     "  isoslice extract --mesh FILE --field EXPR_OR_NAME --iso C[,C...] --out LINES.obj [options]\n"
     "  isoslice render  (--mesh FILE [--lines L.obj] | --slice DIR) --out PNG [--view V]\n"
+    "  isoslice slice   --mesh FILE --field ... --iso C[,C...] --out-dir DIR [--format obj|ply|off]\n"
+    "                   [--png PNG]   cut the mesh into the pieces between isovalues\n"
     "  isoslice functions      list the built-in functions\n"
     "  isoslice --help         this text ('isoslice extract --help' for the options)\n"
     "  isoslice --version\n"
@@ -111,6 +113,8 @@ constexpr const char* kExtractHelp =
     "                         and its functions (the built-ins) expect. The output is\n"
     "                         then in these coordinates.\n"
     "  --stats STATS.json     Also write counts, timings and errors as JSON.\n"
+    "  slice only: --out-dir DIR (instead of --out) gets below/above (one isovalue) or\n"
+    "  band-0..K, plus isolines.obj; --format obj|ply|off.\n"
     "  --png PNG              Also draw a picture (--view iso|front|back|top|bottom|left|\n"
     "                         right, --size WxH, --up z|y).\n"
 
@@ -661,9 +665,7 @@ int run(const std::vector<std::string_view>& args) {
     }
     return run_extract(*spec);
   }
-  if (cmd == "slice" && std::getenv("ISOSLICE_ENABLE_SLICE")) {
-    // Not enabled by default yet: cut_mesh still crashes on some real meshes
-    // (overlapping constraints in the per-face CDT); see issue 4.
+  if (cmd == "slice") {
     std::optional<JobSpec> spec = parse_extract(rest, true);
     if (!spec) {
       std::fputs(kExtractHelp, stdout);
