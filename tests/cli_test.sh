@@ -311,6 +311,7 @@ if expect_ok "slice one isovalue" slice --mesh "$SPHERE" --field z --iso 0.2 --o
   check "below.obj written" test -s "$TMP/sl1/below.obj"
   check "above.obj written" test -s "$TMP/sl1/above.obj"
   check "isolines.obj written" grep -qx "o iso_0" "$TMP/sl1/isolines.obj"
+  check "cut.json has the minimum angle" grep -q '"min_angle_degrees"' "$TMP/sl1/cut.json"
   check "slice picture written" test -s "$TMP/sl1.png"
 fi
 if expect_ok "slice three isovalues as PLY" slice --mesh "$SPHERE" --field z --iso -0.5,0,0.5 \
