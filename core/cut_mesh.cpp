@@ -213,6 +213,16 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
       double l2 = cross(q[1] - q[0], x - q[0]) / area2;   // weight of corner 2
       return std::array<double, 3>{1 - l1 - l2, l1, l2};
     };
+    // A new output vertex inside this face, at weights l of its corners.
+    auto add_face_vertex = [&](const std::array<double, 3>& l, Vec3 pos) {
+      const uint32_t id = uint32_t(gpos.size());
+      gpos.push_back(pos);
+      Recipe r;
+      r.v = {cv[0], cv[1], cv[2]};
+      r.w = l;
+      recipe.push_back(r);
+      return id;
+    };
 
     Cdt cdt;
     VertexHandle corner_h[3];
@@ -271,14 +281,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
         }
         Vec2 x = l[0] * q[0] + l[1] * q[1] + l[2] * q[2];
         VertexHandle h = cdt.insert(Point2(x.x, x.y));
-        if (h->info().id == kNoFace) {
-          h->info().id = uint32_t(gpos.size());
-          gpos.push_back(pos);
-          Recipe r;
-          r.v = {cv[0], cv[1], cv[2]};
-          r.w = l;
-          recipe.push_back(r);
-        }
+        if (h->info().id == kNoFace) h->info().id = add_face_vertex(l, pos);
         if (chain.empty() || chain.back() != h) chain.push_back(h);
       }
       if (!closed) {
@@ -303,12 +306,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
       ++out.stats.constraint_vertices;
       Vec2 x{v->point().x(), v->point().y()};
       auto l = bary(x);
-      v->info().id = uint32_t(gpos.size());
-      gpos.push_back(l[0] * p[0] + l[1] * p[1] + l[2] * p[2]);
-      Recipe r;
-      r.v = {cv[0], cv[1], cv[2]};
-      r.w = l;
-      recipe.push_back(r);
+      v->info().id = add_face_vertex(l, l[0] * p[0] + l[1] * p[1] + l[2] * p[2]);
     }
 
     // Quality: Steiner points at circumcentres of thin triangles, strictly
@@ -383,15 +381,8 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
             continue;
           }
           hint = h->face();
-          {
-            h->info().id = uint32_t(gpos.size());
-            gpos.push_back(l[0] * p[0] + l[1] * p[1] + l[2] * p[2]);
-            Recipe r;
-            r.v = {cv[0], cv[1], cv[2]};
-            r.w = l;
-            recipe.push_back(r);
-            ++out.stats.steiner_points;
-          }
+          h->info().id = add_face_vertex(l, l[0] * p[0] + l[1] * p[1] + l[2] * p[2]);
+          ++out.stats.steiner_points;
           ++inserted;
         }
       }

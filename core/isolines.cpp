@@ -269,9 +269,6 @@ struct IsoCrossings {
   std::vector<Crossing> crossings;             // local to this isovalue
 };
 
-struct FacePieces {
-  std::vector<CurvePiece> pieces;
-};
 
 // ---------------------------------------------------------------------------
 // Sampling (step 1): f at every vertex and at per_edge Steiner points per edge.
@@ -839,7 +836,6 @@ void pair_adjacent(const FaceWork& w, std::vector<std::pair<int, int>>& pairs) {
 struct FaceResult {
   std::vector<CurvePiece> pieces;
   size_t interior_loops = 0;
-  bool used_fallback = false;
 };
 
 double site_radius(const Extraction& ex, const FaceFrame& fr, const FaceWork& w, uint32_t site,
@@ -1142,7 +1138,6 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   }
   if (!ok) {
     out.pieces.clear();
-    out.used_fallback = true;
     std::vector<std::pair<int, int>> pairs;
     pair_adjacent(w, pairs);
     for (auto [s, e] : pairs) out.pieces.push_back(piece_between(s, e));
@@ -1203,7 +1198,6 @@ void plm_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c, 
   for (uint8_t u : used) ok = ok && u;
   if (!ok) {
     out.pieces.clear();
-    out.used_fallback = true;
     std::vector<std::pair<int, int>> pairs;
     pair_adjacent(w, pairs);
     for (auto [s, e] : pairs) {
