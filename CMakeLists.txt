@@ -32,6 +32,7 @@ endif()
 find_package(Threads REQUIRED)
 
 add_subdirectory(core)
+add_subdirectory(proto)
 add_subdirectory(client)
 
 if(ISOSLICE_BUILD_TESTS OR ISOSLICE_BUILD_BENCH OR ISOSLICE_FUZZ)

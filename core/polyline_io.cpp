@@ -501,4 +501,18 @@ void write_stats_json(const IsolineResult& r, const StatsInfo& info, const std::
   write_file(path, stats_json(r, info));
 }
 
+std::string cut_stats_json(const CutResult& cut, double extraction_seconds) {
+  const CutResult::Stats& cs = cut.stats;
+  char buf[1024];
+  std::snprintf(buf, sizeof buf,
+                "{\n  \"faces_in\": %zu,\n  \"faces_out\": %zu,\n  \"cut_faces\": %zu,\n"
+                "  \"skipped_faces\": %zu,\n  \"failed_faces\": %zu,\n  \"bands\": %zu,\n"
+                "  \"min_angle_degrees\": %.17g,\n  \"area_in\": %.17g,\n  \"area_out\": %.17g,\n"
+                "  \"seconds\": %.17g,\n  \"extraction_seconds\": %.17g\n}\n",
+                cs.faces_in, cs.faces_out, cs.cut_faces, cs.skipped_faces, cs.failed_faces,
+                cut.bands.size(), cs.min_angle_degrees, cs.area_in, cs.area_out, cs.seconds,
+                extraction_seconds);
+  return buf;
+}
+
 }  // namespace isoslice

@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "core/cut_mesh.h"
 #include "core/isolines.h"
 
 namespace isoslice {
@@ -80,5 +81,10 @@ std::string stats_json(const IsolineResult& r, const StatsInfo& info);
 
 /// Writes stats_json(r, info) to `path`. Throws IoError on failure.
 void write_stats_json(const IsolineResult& r, const StatsInfo& info, const std::string& path);
+
+/// The cut's figures as `isoslice slice` writes them to cut.json: faces in
+/// and out, split and skipped faces, bands, minimum angle, areas, and the
+/// cut's time next to the extraction's. Ends with a newline.
+std::string cut_stats_json(const CutResult& cut, double extraction_seconds);
 
 }  // namespace isoslice

@@ -11,6 +11,8 @@ PACKAGES="
   libspdlog-dev libfmt-dev libabsl-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libcairo2-dev
+  libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc libcpp-httplib-dev
+  python3 python3-grpcio python3-protobuf
   libcgal-demo
 "
 

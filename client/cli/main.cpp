@@ -541,18 +541,11 @@ int run_slice(const JobSpec& spec) {
   if (!spec.stats_path.empty()) write_stats_json(job.result, job.info, spec.stats_path);
   {
     // The cut's own figures next to the pieces.
-    const CutResult::Stats& cs = cut.stats;
     std::FILE* f = std::fopen((dir + "cut.json").c_str(), "w");
     if (!f) throw IoError("cannot write " + dir + "cut.json");
-    std::fprintf(f,
-                 "{\n  \"faces_in\": %zu,\n  \"faces_out\": %zu,\n  \"cut_faces\": %zu,\n"
-                 "  \"skipped_faces\": %zu,\n  \"failed_faces\": %zu,\n  \"bands\": %zu,\n"
-                 "  \"min_angle_degrees\": %.17g,\n  \"area_in\": %.17g,\n  \"area_out\": %.17g,\n"
-                 "  \"seconds\": %.17g,\n  \"extraction_seconds\": %.17g\n}\n",
-                 cs.faces_in, cs.faces_out, cs.cut_faces, cs.skipped_faces, cs.failed_faces,
-                 cut.bands.size(), cs.min_angle_degrees, cs.area_in, cs.area_out, cs.seconds,
-                 job.result.stats.seconds.total);
-    bool ok = std::fclose(f) == 0;
+    const std::string text = cut_stats_json(cut, job.result.stats.seconds.total);
+    bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+    ok = std::fclose(f) == 0 && ok;
     if (!ok) throw IoError("cannot write " + dir + "cut.json");
   }
   if (!spec.png_path.empty()) {

@@ -47,6 +47,9 @@ std::unique_ptr<Field> make_field(const FieldSpec& spec, const TriangleMesh& mes
       opts.interpolation = spec.linear ? VertexValuesOptions::Interpolation::linear
                                        : VertexValuesOptions::Interpolation::cubic;
       opts.name = spec.path;
+      if (spec.vertex_values)
+        return std::make_unique<VertexValuesField>(mesh, *spec.vertex_values, spec.vertex_gradients,
+                                                   opts);
       return std::make_unique<VertexValuesField>(
           mesh, read_vertex_values(spec.path, mesh.num_vertices()), std::vector<Vec3>{}, opts);
     }
@@ -55,20 +58,32 @@ std::unique_ptr<Field> make_field(const FieldSpec& spec, const TriangleMesh& mes
       opts.interpolation =
           spec.linear ? GridOptions::Interpolation::trilinear : GridOptions::Interpolation::tricubic;
       opts.name = spec.path;
-      return std::make_unique<GridField>(read_grid(spec.path), opts);
+      return std::make_unique<GridField>(spec.grid ? *spec.grid : read_grid(spec.path), opts);
     }
     case FieldSpec::Kind::mesh_distance: {
       MeshDistanceOptions opts;
       opts.signed_distance = !spec.unsigned_distance;
+      if (spec.reference_mesh) {
+        opts.name = spec.path;
+        return std::make_unique<MeshDistanceField>(*spec.reference_mesh, opts);
+      }
       return load_mesh_distance_field(spec.path, opts);
     }
     case FieldSpec::Kind::point_cloud_distance:
+      if (spec.points) {
+        PointCloudDistanceOptions opts;
+        opts.name = spec.path;
+        return std::make_unique<PointCloudDistanceField>(*spec.points, opts);
+      }
       return load_point_cloud_distance_field(spec.path);
     case FieldSpec::Kind::geodesic: {
       GeodesicOptions opts;
       opts.method = spec.heat ? GeodesicOptions::Method::heat : GeodesicOptions::Method::exact;
       return std::make_unique<GeodesicDistanceField>(
-          mesh, parse_geodesic_sources(source_text(spec.sources)), opts);
+          mesh,
+          spec.geodesic_sources ? *spec.geodesic_sources
+                                : parse_geodesic_sources(source_text(spec.sources)),
+          opts);
     }
   }
   throw InvalidInput("field: unknown kind");

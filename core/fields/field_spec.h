@@ -3,10 +3,15 @@
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "core/field.h"
+#include "core/fields/geodesic.h"
+#include "core/fields/grid.h"
 #include "core/mesh.h"
+#include "core/vec.h"
 
 namespace isoslice {
 
@@ -28,6 +33,16 @@ struct FieldSpec {
   bool linear = false;           ///< vertex_values: linear instead of cubic; grid: trilinear.
   bool unsigned_distance = false;  ///< mesh_distance: |p - q| instead of the signed distance.
   bool heat = false;             ///< geodesic: heat method instead of exact.
+
+  /// In-memory data, used instead of reading `path` (or parsing `sources`)
+  /// when set: the service receives data, not file names. `path` then only
+  /// names the data in descriptions and messages.
+  std::optional<std::vector<double>> vertex_values;  ///< vertex_values: one per vertex.
+  std::vector<Vec3> vertex_gradients;                ///< vertex_values: optional, one per vertex.
+  std::optional<Grid3> grid;                         ///< grid.
+  std::optional<TriangleMesh> reference_mesh;        ///< mesh_distance.
+  std::optional<std::vector<Vec3>> points;           ///< point_cloud_distance.
+  std::optional<std::vector<GeodesicSource>> geodesic_sources;  ///< geodesic.
 };
 
 /// Builds the field. The mesh is the one being sliced (vertex values and
