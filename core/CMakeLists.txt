@@ -1,5 +1,6 @@
-# isoslice_base: meshes, I/O, parallel_for and closed-form fields. No CGAL,
-# so it compiles fast and the light tests link only this.
+# isoslice_base: meshes, I/O, parallel_for, closed-form fields and the grid
+# field (plain C++, and the wire helpers validate grids). No CGAL, so it
+# compiles fast and the light tests and the client library link only this.
 add_library(isoslice_base STATIC
   mesh.cpp
   parallel.cpp
@@ -7,6 +8,8 @@ add_library(isoslice_base STATIC
   shapes.cpp
   fields/expression.cpp
   fields/builtins.cpp
+  fields/grid.cpp
+  shards.cpp
 )
 target_include_directories(isoslice_base PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(isoslice_base PUBLIC Threads::Threads PRIVATE isoslice_warnings)
@@ -28,9 +31,10 @@ target_link_libraries(isoslice_core PUBLIC isoslice_base PRIVATE CGAL::CGAL isos
 
 # isoslice_fields: fields with no closed form (sampled data, distances,
 # geodesics; core/fields/<kind>.h each). Every .cpp in fields/ except the
-# expression language belongs here, so adding a field kind needs no edit.
+# expression language and the grid belongs here, so adding a field kind needs
+# no edit.
 file(GLOB ISOSLICE_FIELD_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fields/*.cpp)
-list(FILTER ISOSLICE_FIELD_SOURCES EXCLUDE REGEX "/fields/(expression|builtins)\\.cpp$")
+list(FILTER ISOSLICE_FIELD_SOURCES EXCLUDE REGEX "/fields/(expression|builtins|grid)\\.cpp$")
 if(ISOSLICE_FIELD_SOURCES)
   add_library(isoslice_fields STATIC ${ISOSLICE_FIELD_SOURCES})
 else()

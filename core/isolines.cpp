@@ -12,6 +12,7 @@
 #include "core/parallel.h"
 #include "core/plm.h"
 #include "core/power_diagram.h"
+#include "core/shards.h"
 
 namespace isoslice {
 
@@ -117,6 +118,13 @@ struct Extraction {
 
   Extraction(const TriangleMesh& m, const Field& f, const IsolineOptions& o)
       : mesh(m), field(f), opts(o) {}
+
+  // Shard: only faces in [face_begin, face_end) get curve pieces, and only
+  // their edges are sampled. edge_in_range is empty when every face is in.
+  size_t face_begin = 0, face_end = 0;
+  std::vector<uint8_t> edge_in_range;
+  bool face_in_range(size_t f) const { return f >= face_begin && f < face_end; }
+  bool edge_ok(size_t e) const { return edge_in_range.empty() || edge_in_range[e]; }
 
   // Interior samples per edge, CSR: edge e owns [sample_offset[e],
   // sample_offset[e+1]) of sample_param (t along the edge, increasing).
@@ -352,6 +360,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
           std::vector<Vec3> pts(m), grads(m);
           std::vector<uint32_t> faces(m);
           std::vector<double> vals(m);
+          size_t used = 0;
           for (size_t ed = b; ed < e; ++ed) {
             const uint32_t edge = static_cast<uint32_t>(ed);
             uint32_t face = ex.edge_face(ed);
@@ -360,10 +369,38 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
               pts[id] = ex.edge_point(edge, double(j + 1) / double(n + 1));
               faces[id] = face;
             }
+            used += ex.edge_ok(ed);
           }
-          ex.field.evaluate(pts, faces, vals, grads);
+          if (used == e - b) {
+            ex.field.evaluate(pts, faces, vals, grads);
+          } else if (used > 0) {
+            // A shard: evaluate only its edges' samples.
+            std::vector<Vec3> sp, sg;
+            std::vector<uint32_t> sf;
+            std::vector<double> sv;
+            for (size_t ed = b; ed < e; ++ed)
+              if (ex.edge_ok(ed))
+                for (int j = 0; j < n; ++j) {
+                  sp.push_back(pts[(ed - b) * n + j]);
+                  sf.push_back(faces[(ed - b) * n + j]);
+                }
+            sv.resize(sp.size());
+            sg.resize(sp.size());
+            ex.field.evaluate(sp, sf, sv, sg);
+            size_t k = 0;
+            for (size_t ed = b; ed < e; ++ed)
+              if (ex.edge_ok(ed))
+                for (int j = 0; j < n; ++j, ++k) {
+                  vals[(ed - b) * n + j] = sv[k];
+                  grads[(ed - b) * n + j] = sg[k];
+                }
+          }
           size_t bad = 0;
           for (size_t ed = b; ed < e; ++ed) {
+            if (!ex.edge_ok(ed)) {  // outside the shard: never active
+              lo[ed] = INFINITY, hi[ed] = -INFINITY;
+              continue;
+            }
             const Edge& edg = ex.et.edges[ed];
             const Vec3 dir = ex.mesh.vertex(edg.v1) - ex.mesh.vertex(edg.v0);
             const double h = 1.0 / (n + 1);
@@ -401,6 +438,10 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
   } else {
     for (size_t ed = 0; ed < ne; ++ed) {
       const Edge& edg = ex.et.edges[ed];
+      if (!ex.edge_ok(ed)) {
+        lo[ed] = INFINITY, hi[ed] = -INFINITY;
+        continue;
+      }
       lo[ed] = std::min(ex.value[edg.v0], ex.value[edg.v1]);
       hi[ed] = std::max(ex.value[edg.v0], ex.value[edg.v1]);
       edge_nan[ed] = !std::isfinite(lo[ed]) || !std::isfinite(hi[ed]);
@@ -415,9 +456,11 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
 
   // Active edges: those of faces whose range holds an isovalue. PLM keeps
   // every edge, since its interior grid can hold loops the edges miss.
-  std::vector<uint8_t> active(ne, ex.opts.method == IsolineMethod::plm ? 1 : 0);
-  if (ex.opts.method != IsolineMethod::plm) {
-    for (size_t f = 0; f < ex.mesh.num_faces(); ++f) {
+  std::vector<uint8_t> active(ne, 0);
+  if (ex.opts.method == IsolineMethod::plm) {
+    for (size_t e = 0; e < ne; ++e) active[e] = ex.edge_ok(e);
+  } else {
+    for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
       if (ex.et.degenerate[f]) continue;
       double l = INFINITY, u = -INFINITY;
       bool bad = false;
@@ -488,6 +531,7 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
       const Vec3 dir = ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0);
       const int n = ex.edge_sample_count(e);
       if (n == 0 && ex.per_edge > 0) continue;  // inactive: no isovalue in its range
+      if (!ex.edge_ok(e)) continue;
       auto id_at = [&](int k) { return k == 0 ? ed.v0 : (k == n + 1 ? ed.v1 : ex.edge_sample(e, k - 1)); };
       auto t_at = [&](int k) { return k == 0 ? 0.0 : (k == n + 1 ? 1.0 : ex.sample_t(e, k - 1)); };
       for (int k = 0; k <= n; ++k) {
@@ -643,7 +687,7 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
   std::vector<Bracket> brackets;
   out.edge_crossing_offset.assign(ne + 1, 0);
   for (size_t e = 0; e < ne; ++e) {
-    if (edge_nan[e]) continue;
+    if (edge_nan[e] || !ex.edge_ok(e)) continue;
     const Edge& ed = ex.et.edges[e];
     double last_t = 0, last_s = 0;
     int last_sign = 0;
@@ -1579,6 +1623,7 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
     const Edge& ed = ex.et.edges[e];
     if (edge_nan[e] || cr.vertex_crossing[ed.v0] == kNone || cr.vertex_crossing[ed.v1] == kNone)
       continue;
+    if (!ex.face_in_range(ex.edge_face(e))) continue;  // another shard's edge
     bool all_zero = true;
     for (int j = 0; j < ex.edge_sample_count(e) && all_zero; ++j)
       all_zero = sign_of(ex.value[ex.edge_sample(e, j)] - c, ztol) == 0;
@@ -1616,98 +1661,6 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
     p.begin = cr.vertex_crossing[from];
     p.end = cr.vertex_crossing[to];
     out.push_back(std::move(p));
-  }
-}
-
-// Joins pieces into polylines through their shared crossings (step 6).
-void chain_pieces(const std::vector<CurvePiece>& pieces, size_t piece_begin, size_t piece_end,
-                  const std::vector<Crossing>& crossings, uint32_t iso,
-                  std::vector<Polyline>& out) {
-  const size_t nc = crossings.size();
-  std::vector<uint32_t> offset(nc + 1, 0);
-  for (size_t i = piece_begin; i < piece_end; ++i) {
-    const CurvePiece& p = pieces[i];
-    if (p.begin == kNone) continue;
-    ++offset[p.begin + 1];
-    ++offset[p.end + 1];
-  }
-  for (size_t i = 0; i < nc; ++i) offset[i + 1] += offset[i];
-  std::vector<uint32_t> incident(offset[nc]);
-  std::vector<uint32_t> fill(offset.begin(), offset.end() - 1);
-  for (size_t i = piece_begin; i < piece_end; ++i) {
-    const CurvePiece& p = pieces[i];
-    if (p.begin == kNone) continue;
-    incident[fill[p.begin]++] = static_cast<uint32_t>(i);
-    incident[fill[p.end]++] = static_cast<uint32_t>(i);
-  }
-  std::vector<uint8_t> used(pieces.size(), 0);
-  auto degree = [&](uint32_t node) { return offset[node + 1] - offset[node]; };
-
-  auto append_piece = [&](Polyline& pl, const CurvePiece& p, bool forward, bool first) {
-    if (first) pl.points.push_back(crossings[forward ? p.begin : p.end].position);
-    if (forward) {
-      for (const Vec3& q : p.interior) pl.points.push_back(q), pl.faces.push_back(p.face);
-    } else {
-      for (auto it = p.interior.rbegin(); it != p.interior.rend(); ++it)
-        pl.points.push_back(*it), pl.faces.push_back(p.face);
-    }
-    pl.faces.push_back(p.face);
-    pl.points.push_back(crossings[forward ? p.end : p.begin].position);
-  };
-  // Walks from `node` along piece `first`, through degree-2 crossings.
-  auto walk = [&](uint32_t node, uint32_t first) {
-    Polyline pl;
-    pl.iso = iso;
-    uint32_t piece = first;
-    bool is_first = true;
-    for (;;) {
-      const CurvePiece& p = pieces[piece];
-      used[piece] = 1;
-      bool forward = p.begin == node;
-      append_piece(pl, p, forward, is_first);
-      is_first = false;
-      node = forward ? p.end : p.begin;
-      if (degree(node) != 2) break;
-      uint32_t next = kNone;
-      for (uint32_t q = offset[node]; q < offset[node + 1]; ++q)
-        if (!used[incident[q]]) next = incident[q];
-      if (next == kNone) {
-        // Back at the start: a loop. Drop the repeated first point.
-        pl.closed = true;
-        pl.points.pop_back();
-        break;
-      }
-      piece = next;
-    }
-    out.push_back(std::move(pl));
-  };
-  // Open polylines from crossings that are not pass-through, preferring to
-  // start where a piece begins so orientation follows the pieces.
-  for (int pass = 0; pass < 2; ++pass)
-    for (uint32_t node = 0; node < nc; ++node) {
-      if (degree(node) == 2 || degree(node) == 0) continue;
-      for (uint32_t q = offset[node]; q < offset[node + 1]; ++q) {
-        uint32_t pi = incident[q];
-        if (used[pi]) continue;
-        if (pass == 0 && pieces[pi].begin != node) continue;
-        walk(node, pi);
-      }
-    }
-  // What is left is made of loops.
-  for (size_t i = piece_begin; i < piece_end; ++i) {
-    const CurvePiece& p = pieces[i];
-    if (used[i]) continue;
-    if (p.begin == kNone) {
-      Polyline pl;
-      pl.iso = iso;
-      pl.closed = true;
-      pl.points = p.interior;
-      pl.faces.assign(p.interior.size(), p.face);
-      out.push_back(std::move(pl));
-      used[i] = 1;
-      continue;
-    }
-    walk(p.begin, static_cast<uint32_t>(i));
   }
 }
 
@@ -1767,6 +1720,9 @@ void check_options(const IsolineOptions& o, std::span<const double> isovalues) {
   for (size_t i = 0; i < isovalues.size(); ++i)
     if (!std::isfinite(isovalues[i]))
       throw InvalidInput("isovalue " + std::to_string(i) + " is not finite");
+  if (o.face_begin > o.face_end)
+    throw InvalidInput("face range: begin " + std::to_string(o.face_begin) + " is after end " +
+                       std::to_string(o.face_end));
   if (o.samples < 0 || o.samples > 1000)
     throw InvalidInput("samples: " + std::to_string(o.samples) + " is outside [0, 1000]");
   if (o.method == IsolineMethod::plm && (o.plm_subdivisions < 1 || o.plm_subdivisions > 256))
@@ -1809,6 +1765,13 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   st.vertices = ex.nv;
   st.edges = ex.et.edges.size();
   st.degenerate_faces = ex.et.num_degenerate;
+  ex.face_begin = std::min(opts.face_begin, mesh.num_faces());
+  ex.face_end = std::min(opts.face_end, mesh.num_faces());
+  if (ex.face_begin > 0 || ex.face_end < mesh.num_faces()) {
+    ex.edge_in_range.assign(ex.et.edges.size(), 0);
+    for (size_t f = ex.face_begin; f < ex.face_end; ++f)
+      for (int k = 0; k < 3; ++k) ex.edge_in_range[ex.et.face_edges[3 * f + k]] = 1;
+  }
   st.seconds.topology = seconds_since(t0);
   t0 = Clock::now();
   ex.report(IsolinePhase::sampling, 0, 1);
@@ -1818,7 +1781,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   if (opts.method == IsolineMethod::power && opts.find_hidden_components)
     st.hidden_components += add_hidden_crossing_samples(ex, isovalues);
   if (st.nan_points) {
-    for (size_t f = 0; f < mesh.num_faces(); ++f) {
+    for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
       if (ex.et.degenerate[f]) continue;
       for (int k = 0; k < 3; ++k)
         if (edge_nan[ex.et.face_edges[3 * f + k]]) face_nan[f] = 1;
@@ -1867,7 +1830,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
         mesh.num_faces(),
         [&](size_t b, size_t e) {
           for (size_t f = b; f < e; ++f) {
-            if (ex.et.degenerate[f] || face_nan[f]) continue;
+            if (ex.et.degenerate[f] || face_nan[f] || !ex.face_in_range(f)) continue;
             bool pos = false, neg = false;
             for (int k = 0; k < 3; ++k) {
               int sg = sign_of(ex.value[mesh.corner(f, k)] - c, ztol);
@@ -1891,7 +1854,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     // hide a loop: search them.
     std::vector<uint32_t> probe;
     if (opts.method == IsolineMethod::power && opts.find_hidden_components) {
-      for (size_t f = 0; f < mesh.num_faces(); ++f) {
+      for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
         if (kind[f] != 0 || ex.et.degenerate[f] || face_nan[f]) continue;
         if (opts.hidden_search_reach > 0) {
           // Lipschitz prefilter: f cannot reach c inside the face if every

@@ -99,6 +99,12 @@ struct IsolineOptions {
   double min_point_spacing = 0.035; ///< Power-diagram vertices closer than this fraction of
                                     ///< their face's longest edge are thinned out (0 = keep all).
   int error_samples_per_segment = 8;  ///< Points per output segment for E_avg / E_max.
+  /// Shard of a sharded job (core/shards.h): only faces in [face_begin,
+  /// face_end) get curve pieces, and only their edges are sampled. Crossings
+  /// stay canonical per edge, so shards over a partition of the faces merge
+  /// into exactly the unsharded result. Clamped to the number of faces.
+  size_t face_begin = 0;
+  size_t face_end = static_cast<size_t>(-1);
   unsigned threads = 0;             ///< 0 = all threads of the pool; 1 = run inline.
   ThreadPool* pool = nullptr;       ///< nullptr = the process-wide default pool.
   const std::atomic<bool>* cancel = nullptr;  ///< If set and becomes true: throws Cancelled.

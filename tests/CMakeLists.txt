@@ -20,6 +20,7 @@ if(ISOSLICE_BUILD_TESTS)
   isoslice_test(plm_test isoslice_core)
   isoslice_test(polyline_io_test isoslice_core)
   isoslice_test(cut_mesh_test isoslice_core)
+  isoslice_test(shards_test isoslice_fields)
   isoslice_test(render_test isoslice_render)
   # One test per field kind: tests/fields_<kind>_test.cpp.
   file(GLOB field_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fields_*_test.cpp)
