@@ -1660,6 +1660,7 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
     p.iso = iso;
     p.begin = cr.vertex_crossing[from];
     p.end = cr.vertex_crossing[to];
+    p.edge = e;
     out.push_back(std::move(p));
   }
 }

@@ -130,6 +130,7 @@ struct CurvePiece {
   uint32_t iso = 0;           ///< Index into the isovalues.
   uint32_t begin = kNoFace;   ///< Crossing index where the piece starts.
   uint32_t end = kNoFace;     ///< Crossing index where it ends.
+  uint32_t edge = kNoFace;    ///< Edge-at-c pieces (face == kNoFace): the edge it runs along.
   std::vector<Vec3> interior; ///< Points strictly between begin and end, in order.
 };
 

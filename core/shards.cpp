@@ -1,7 +1,6 @@
 #include "core/shards.h"
 
 #include <algorithm>
-#include <map>
 #include <string>
 #include <tuple>
 #include <utility>
@@ -140,7 +139,7 @@ IsolineResult merge_isoline_shards(std::vector<IsolineResult> shards) {
   for (size_t k = 1; k < shards.size(); ++k) {
     if (shards[k].isovalues != first.isovalues)
       throw InvalidInput("merge: shard " + std::to_string(k) + " has other isovalues");
-    if (shards[k].stats.faces != first.stats.faces || shards[k].edges.size() != first.edges.size())
+    if (shards[k].stats.faces != first.stats.faces)
       throw InvalidInput("merge: shard " + std::to_string(k) + " is of another mesh");
   }
   for (size_t k = 0; k < shards.size(); ++k)
@@ -172,17 +171,6 @@ IsolineResult merge_isoline_shards(std::vector<IsolineResult> shards) {
     remap[k][i] = static_cast<uint32_t>(out.crossings.size() - 1);
   }
 
-  // Edge ids of the edge-at-c pieces, which the unsharded run emits after
-  // the face pieces in edge order.
-  std::map<std::pair<uint32_t, uint32_t>, uint32_t> edge_id;
-  auto edge_of_piece = [&](const CurvePiece& p) {
-    if (edge_id.empty())
-      for (uint32_t e = 0; e < out.edges.size(); ++e) edge_id[{out.edges[e].v0, out.edges[e].v1}] = e;
-    uint32_t a = out.crossings[p.begin].vertex, b = out.crossings[p.end].vertex;
-    auto it = edge_id.find({std::min(a, b), std::max(a, b)});
-    return it == edge_id.end() ? kNoFace : it->second;
-  };
-
   for (uint32_t iso = 0; iso < out.isovalues.size(); ++iso) {
     const size_t first_piece = out.pieces.size();
     std::vector<std::pair<uint32_t, CurvePiece>> edge_pieces;
@@ -191,7 +179,8 @@ IsolineResult merge_isoline_shards(std::vector<IsolineResult> shards) {
         if (p.iso != iso) continue;
         if (p.begin != kNoFace) p.begin = remap[k][p.begin];
         if (p.end != kNoFace) p.end = remap[k][p.end];
-        if (p.face == kNoFace) edge_pieces.push_back({edge_of_piece(p), std::move(p)});
+        // Edge-at-c pieces follow the face pieces in edge order.
+        if (p.face == kNoFace) edge_pieces.push_back({p.edge, std::move(p)});
         else out.pieces.push_back(std::move(p));
       }
     std::stable_sort(edge_pieces.begin(), edge_pieces.end(),

@@ -36,7 +36,8 @@ std::vector<std::pair<size_t, size_t>> shard_face_ranges(size_t num_faces, size_
 /// counts are summed, e_max and distance_bound are maxima, e_avg is weighted
 /// by points, and each time is the slowest shard's. Throws InvalidInput if
 /// the shards disagree (isovalues, mesh sizes, or a crossing two shards
-/// placed differently).
+/// placed differently). Needs of each shard: isovalues, crossings with
+/// crossing_iso, pieces and stats; edges are copied from the first if present.
 IsolineResult merge_isoline_shards(std::vector<IsolineResult> shards);
 
 }  // namespace isoslice
