@@ -33,6 +33,7 @@ find_package(Threads REQUIRED)
 
 add_subdirectory(core)
 add_subdirectory(proto)
+add_subdirectory(server)
 add_subdirectory(client)
 
 if(ISOSLICE_BUILD_TESTS OR ISOSLICE_BUILD_BENCH OR ISOSLICE_FUZZ)

@@ -1,0 +1,220 @@
+#include "server/admission.h"
+
+#include <cmath>
+#include <string>
+
+#include "core/errors.h"
+#include "core/isolines.h"
+#include "proto/wire.h"
+#include "server/status.h"
+
+namespace isoslice::server {
+
+namespace {
+
+// Saturating arithmetic: announced sizes come from the client.
+uint64_t sat_mul(uint64_t a, uint64_t b) {
+  if (a != 0 && b > UINT64_MAX / a) return UINT64_MAX;
+  return a * b;
+}
+uint64_t sat_add(uint64_t a, uint64_t b) { return a > UINT64_MAX - b ? UINT64_MAX : a + b; }
+
+[[noreturn]] void over_cap(const std::string& what, uint64_t cap, const char* flag) {
+  throw StatusError(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                    what + "; this server's cap is " + std::to_string(cap) + " (--" + flag + ")");
+}
+
+constexpr size_t kMaxExpressionBytes = 64 * 1024;
+constexpr uint32_t kMaxPictureSide = 16384;
+
+}  // namespace
+
+size_t announced_mesh_bytes(const v1::MeshInfo& info) {
+  const uint64_t nv = info.num_vertices(), nf = info.num_faces();
+  uint64_t per_vertex = 3 * sizeof(double);
+  if (info.has_normals()) per_vertex += 3 * sizeof(double);
+  if (info.has_uvs()) per_vertex += 2 * sizeof(double);
+  if (info.has_colors()) per_vertex += 4 * sizeof(float);
+  return sat_add(sat_mul(nv, per_vertex), sat_mul(nf, 3 * sizeof(uint32_t)));
+}
+
+size_t announced_input_bytes(const v1::JobHeader& header, size_t cached_mesh_bytes) {
+  const bool streamed = header.mesh_id().empty();
+  uint64_t bytes = streamed ? announced_mesh_bytes(header.mesh())
+                            : (header.normalize() ? cached_mesh_bytes : 0);
+  const size_t nv = streamed ? header.mesh().num_vertices() : 0;
+  for (const wire::DataArraySpec& a : wire::data_arrays(header.field(), nv)) {
+    const size_t element =
+        a.array == v1::DataChunk::REFERENCE_INDICES ? sizeof(uint32_t) : sizeof(double);
+    bytes = sat_add(bytes, sat_mul(a.length, element));
+  }
+  return bytes;
+}
+
+void check_header(const v1::JobHeader& h, uint64_t nv, uint64_t nf, const Limits& limits) {
+  if (nf > limits.max_faces) over_cap("the mesh has " + std::to_string(nf) + " faces", limits.max_faces, "max_faces");
+  if (nv > limits.max_vertices)
+    over_cap("the mesh has " + std::to_string(nv) + " vertices", limits.max_vertices, "max_vertices");
+
+  if (h.isovalues_size() == 0) throw InvalidInput("header: no isovalues (give at least one)");
+  if (static_cast<uint64_t>(h.isovalues_size()) > limits.max_isovalues)
+    over_cap("the job has " + std::to_string(h.isovalues_size()) + " isovalues", limits.max_isovalues,
+             "max_isovalues");
+  for (int i = 0; i < h.isovalues_size(); ++i)
+    if (!std::isfinite(h.isovalues(i)))
+      throw InvalidInput("header: isovalue " + std::to_string(i) + " is not finite");
+
+  const v1::ExtractOptions& o = h.options();
+  if (!v1::Method_IsValid(o.method()))
+    throw InvalidInput("header: options.method " + std::to_string(o.method()) + " is not a known method");
+  if (!v1::ExtractOptions::HiddenSearch_IsValid(o.hidden_search()))
+    throw InvalidInput("header: options.hidden_search " + std::to_string(o.hidden_search()) +
+                       " is not a known mode");
+  const bool plm = o.method() == v1::PLM;
+  const int64_t samples = o.has_samples() ? o.samples() : IsolineOptions{}.samples;
+  const int64_t k = o.has_plm_subdivisions() ? o.plm_subdivisions() : IsolineOptions{}.plm_subdivisions;
+  if (samples < 0) throw InvalidInput("header: options.samples is " + std::to_string(samples) + " (must be >= 0)");
+  if (k < 1)
+    throw InvalidInput("header: options.plm_subdivisions is " + std::to_string(k) + " (must be >= 1)");
+  if (static_cast<uint64_t>(samples) > limits.max_samples)
+    over_cap("options.samples is " + std::to_string(samples), limits.max_samples, "max_samples");
+  if (static_cast<uint64_t>(k) > limits.max_samples)
+    over_cap("options.plm_subdivisions is " + std::to_string(k), limits.max_samples, "max_samples");
+  if (!std::isfinite(o.tolerance()) || o.tolerance() < 0)
+    throw InvalidInput("header: options.tolerance must be finite and >= 0");
+  {
+    // At most 3 edges per face (a triangle soup); PLM adds its interior grid.
+    const uint64_t per_edge = plm ? static_cast<uint64_t>(k - 1) : static_cast<uint64_t>(samples);
+    uint64_t points = sat_add(nv, sat_mul(sat_mul(3, nf), per_edge));
+    if (plm && k > 2) points = sat_add(points, sat_mul(nf, static_cast<uint64_t>((k - 1) * (k - 2) / 2)));
+    if (points > limits.max_sample_points)
+      over_cap("the job needs about " + std::to_string(points) + " field samples (faces x samples)",
+               limits.max_sample_points, "max_sample_points");
+  }
+
+  const v1::FieldDescription& f = h.field();
+  switch (f.kind_case()) {
+    case v1::FieldDescription::kExpression:
+      if (f.expression().expression().size() > kMaxExpressionBytes)
+        throw InvalidInput("field: the expression has " + std::to_string(f.expression().expression().size()) +
+                           " bytes (at most 65536)");
+      break;
+    case v1::FieldDescription::kVertexValues:
+      if (!v1::Interpolation_IsValid(f.vertex_values().interpolation()))
+        throw InvalidInput("field: vertex_values.interpolation is not a known value");
+      break;
+    case v1::FieldDescription::kGrid:
+      if (!v1::Interpolation_IsValid(f.grid().interpolation()))
+        throw InvalidInput("field: grid.interpolation is not a known value");
+      break;
+    case v1::FieldDescription::kGeodesic:
+      if (!v1::GeodesicField::Method_IsValid(f.geodesic().method()))
+        throw InvalidInput("field: geodesic.method is not a known value");
+      break;
+    default:
+      break;
+  }
+  if (h.normalize()) {
+    const char* kind = f.kind_case() == v1::FieldDescription::kGrid               ? "grid"
+                       : f.kind_case() == v1::FieldDescription::kMeshDistance       ? "mesh_distance"
+                       : f.kind_case() == v1::FieldDescription::kPointCloudDistance ? "point_cloud_distance"
+                                                                                     : nullptr;
+    if (kind)
+      throw InvalidInput(std::string("header: normalize moves the mesh but not the data of a ") + kind +
+                         " field; send the mesh in the data's coordinates");
+  }
+
+  const v1::Outputs& out = h.outputs();
+  if (out.picture()) {
+    const v1::PictureOptions& p = out.picture_options();
+    if (!v1::PictureOptions::View_IsValid(p.view()))
+      throw InvalidInput("header: picture_options.view is not a known view");
+    if (p.width() > kMaxPictureSide || p.height() > kMaxPictureSide)
+      throw InvalidInput("header: picture size " + std::to_string(p.width()) + "x" +
+                         std::to_string(p.height()) + " (each side at most 16384)");
+    const uint64_t w = p.width() ? p.width() : 1024, ht = p.height() ? p.height() : 768;
+    if (w * ht > limits.max_picture_pixels)
+      over_cap("the picture has " + std::to_string(w * ht) + " pixels", limits.max_picture_pixels,
+               "max_picture_pixels");
+  }
+}
+
+// ---- Admission --------------------------------------------------------------
+
+Admission::Ticket& Admission::Ticket::operator=(Ticket&& o) noexcept {
+  if (this != &o) {
+    release();
+    owner_ = o.owner_;
+    bytes_ = o.bytes_;
+    job_ = o.job_;
+    o.owner_ = nullptr;
+  }
+  return *this;
+}
+
+void Admission::Ticket::release() {
+  if (owner_) owner_->release(*this);
+  owner_ = nullptr;
+}
+
+Admission::Ticket Admission::admit(size_t bytes, bool job) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (draining_)
+    throw StatusError(grpc::StatusCode::UNAVAILABLE, "the server is shutting down; retry on another replica");
+  if (job && jobs_ >= max_jobs_)
+    throw StatusError(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                      std::to_string(jobs_) + " jobs are running; this server runs at most " +
+                          std::to_string(max_jobs_) + " at once (--max_concurrent_jobs); retry later");
+  if (bytes > max_bytes_ || bytes_ + bytes > max_bytes_)
+    throw StatusError(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                      "the input announces " + std::to_string(bytes) + " bytes; with " +
+                          std::to_string(bytes_) + " bytes already held for other requests that exceeds " +
+                          std::to_string(max_bytes_) + " (--max_inflight_bytes)");
+  (job ? jobs_ : uploads_) += 1;
+  bytes_ += bytes;
+  Ticket t;
+  t.owner_ = this;
+  t.bytes_ = bytes;
+  t.job_ = job;
+  return t;
+}
+
+Admission::Ticket Admission::admit_job(size_t bytes) { return admit(bytes, true); }
+Admission::Ticket Admission::admit_upload(size_t bytes) { return admit(bytes, false); }
+
+void Admission::release(const Ticket& t) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  (t.job_ ? jobs_ : uploads_) -= 1;
+  bytes_ -= t.bytes_;
+  if (jobs_ == 0 && uploads_ == 0) idle_cv_.notify_all();
+}
+
+void Admission::start_draining() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  draining_ = true;
+}
+
+bool Admission::draining() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return draining_;
+}
+
+bool Admission::wait_idle(std::chrono::steady_clock::time_point deadline) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  return idle_cv_.wait_until(lock, deadline, [&] { return jobs_ == 0 && uploads_ == 0; });
+}
+
+size_t Admission::jobs() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return jobs_;
+}
+size_t Admission::uploads() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return uploads_;
+}
+size_t Admission::bytes() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return bytes_;
+}
+
+}  // namespace isoslice::server

@@ -1,0 +1,281 @@
+#include "server/job.h"
+
+#include <unistd.h>
+
+#include <cctype>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <vector>
+
+#include "client/render.h"
+#include "core/cut_mesh.h"
+#include "core/errors.h"
+#include "core/fields/builtins.h"
+#include "core/fields/field_spec.h"
+#include "core/isolines.h"
+#include "core/parallel.h"
+#include "core/polyline_io.h"
+
+namespace isoslice::server {
+
+namespace {
+
+bool is_identifier(const std::string& s) {
+  if (s.empty() || std::isdigit(static_cast<unsigned char>(s[0]))) return false;
+  for (char c : s)
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_') return false;
+  return true;
+}
+
+void check_cancel(const std::atomic<bool>& cancel) {
+  if (cancel.load(std::memory_order_relaxed)) throw Cancelled();
+}
+
+// Counts this driver as computing for its lifetime, except inside idle().
+class Computing {
+ public:
+  explicit Computing(std::atomic<int64_t>& n) : n_(n) { n_.fetch_add(1); }
+  ~Computing() { n_.fetch_sub(1); }
+  template <class F>
+  void idle(F&& f) {
+    n_.fetch_sub(1);
+    struct Back {
+      std::atomic<int64_t>& n;
+      ~Back() { n.fetch_add(1); }
+    } back{n_};
+    f();
+  }
+
+ private:
+  std::atomic<int64_t>& n_;
+};
+
+// The picture as the CLI draws it, through a temporary file (render_png
+// writes files only).
+std::string render_to_bytes(const RenderScene& scene, const RenderOptions& opts) {
+  std::string path = (std::filesystem::temp_directory_path() / "isoslice-picture-XXXXXX").string();
+  std::vector<char> name(path.begin(), path.end());
+  name.push_back('\0');
+  int fd = mkstemp(name.data());
+  if (fd < 0) throw IoError("cannot create a temporary file for the picture");
+  ::close(fd);
+  path = name.data();
+  struct Unlink {
+    std::string p;
+    ~Unlink() { std::remove(p.c_str()); }
+  } unlink_later{path};
+  render_png(scene, path, opts);
+  std::ifstream in(path, std::ios::binary);
+  std::string png((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (!in.good() && !in.eof()) throw IoError("cannot read back the picture");
+  return png;
+}
+
+RenderOptions render_options(const v1::PictureOptions& p) {
+  RenderOptions ro;
+  ro.width = p.width() ? static_cast<int>(p.width()) : 1024;
+  ro.height = p.height() ? static_cast<int>(p.height()) : 768;
+  ro.view = static_cast<RenderOptions::View>(p.view());  // same order as the enum
+  ro.up = p.y_up() ? RenderOptions::Up::y : RenderOptions::Up::z;
+  return ro;
+}
+
+// The field's label in the stats: what the CLI records as the flag's value.
+std::string field_label(const v1::FieldDescription& f) {
+  switch (f.kind_case()) {
+    case v1::FieldDescription::kExpression: return f.expression().expression();
+    case v1::FieldDescription::kVertexValues: return f.vertex_values().name();
+    case v1::FieldDescription::kGrid: return f.grid().name();
+    case v1::FieldDescription::kMeshDistance: return f.mesh_distance().name();
+    case v1::FieldDescription::kPointCloudDistance: return f.point_cloud_distance().name();
+    case v1::FieldDescription::kGeodesic: return f.geodesic().name();
+    default: return "";
+  }
+}
+
+constexpr size_t kPicturePart = 1 << 20;
+
+}  // namespace
+
+std::unique_ptr<Field> make_expression(const std::string& text) {
+  if (text.empty()) throw InvalidInput("field: empty expression");
+  try {
+    return make_expression_field(text);
+  } catch (const InvalidInput& e) {
+    if (is_identifier(text))
+      throw InvalidInput("field: '" + text +
+                         "' is not a built-in function (see ListFunctions) nor a valid expression: " +
+                         e.what());
+    throw InvalidInput(std::string("field: ") + e.what());
+  }
+}
+
+void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel, JobSink& sink,
+             std::atomic<int64_t>& computing, JobFigures& figures) {
+  Computing busy(computing);
+  auto send = [&](v1::JobOutput&& out) { busy.idle([&] { sink.send(std::move(out)); }); };
+  const v1::JobHeader& h = req.header;
+
+  // The mesh, as the CLI would have read it, normalized if asked.
+  std::string mesh_id;
+  std::shared_ptr<const TriangleMesh> mesh_ptr;
+  if (req.cached_mesh) {
+    mesh_id = h.mesh_id();
+    if (h.normalize()) {
+      auto copy = std::make_shared<TriangleMesh>(*req.cached_mesh);
+      normalize_to_unit_cube(*copy);
+      mesh_ptr = std::move(copy);
+    } else {
+      mesh_ptr = req.cached_mesh;
+    }
+    req.cached_mesh.reset();
+  } else {
+    auto mesh = std::make_shared<TriangleMesh>(req.mesh->take());
+    req.mesh.reset();
+    mesh_id = wire::mesh_content_hash(*mesh);
+    if (h.normalize()) normalize_to_unit_cube(*mesh);
+    mesh_ptr = std::move(mesh);
+  }
+  const TriangleMesh& mesh = *mesh_ptr;
+  figures.faces = mesh.num_faces();
+  figures.vertices = mesh.num_vertices();
+  check_cancel(cancel);
+
+  // The field; data fields check their data against the mesh here.
+  std::unique_ptr<Field> field = std::move(req.expression);
+  if (!field) {
+    wire::DataAssembler no_data({});
+    FieldSpec spec = wire::field_spec_from_wire(h.field(), req.data ? *req.data : no_data);
+    req.data.reset();
+    try {
+      field = make_field(spec, mesh);
+    } catch (const InvalidInput& e) {
+      throw InvalidInput(std::string("field (") + field_kind_name(spec.kind) + "): " + e.what());
+    }
+  }
+  check_cancel(cancel);
+
+  {
+    v1::JobOutput out;
+    v1::JobAccepted* a = out.mutable_accepted();
+    a->set_request_id(req.request_id);
+    a->set_mesh_id(mesh_id);
+    a->set_num_faces(mesh.num_faces());
+    a->set_num_vertices(mesh.num_vertices());
+    send(std::move(out));
+  }
+
+  // The CLI's IsolineOptions mapping (JobSpec defaults and --hidden-search).
+  const v1::ExtractOptions& o = h.options();
+  IsolineOptions opts;
+  opts.method = o.method() == v1::PLM ? IsolineMethod::plm : IsolineMethod::power;
+  opts.samples = o.has_samples() ? o.samples() : IsolineOptions{}.samples;
+  opts.plm_subdivisions = o.has_plm_subdivisions() ? o.plm_subdivisions() : IsolineOptions{}.plm_subdivisions;
+  opts.tolerance = o.tolerance();
+  switch (o.hidden_search()) {
+    case v1::ExtractOptions::HIDDEN_SEARCH_FULL:
+      opts.find_hidden_components = true;
+      opts.hidden_search_reach = 0;
+      break;
+    case v1::ExtractOptions::HIDDEN_SEARCH_OFF:
+      opts.find_hidden_components = false;
+      break;
+    default:
+      break;
+  }
+  opts.pool = &pool;
+  opts.cancel = &cancel;
+  opts.progress = [&sink](IsolinePhase phase, size_t done, size_t total) {
+    if (phase != IsolinePhase::done) sink.progress(phase_name(phase), done, total);
+  };
+  const std::vector<double> isovalues(h.isovalues().begin(), h.isovalues().end());
+  IsolineResult result = extract_isolines(mesh, *field, isovalues, opts);
+  figures.extracted = true;
+
+  StatsInfo info;
+  info.mesh = h.mesh_name();
+  info.field = field_label(h.field());
+  info.field_description = field->description();
+  info.method = opts.method;
+  info.samples = opts.samples;
+  info.plm_subdivisions = opts.plm_subdivisions;
+  info.tolerance = opts.tolerance;
+  info.normalized = h.normalize();
+
+  v1::JobOutput summary_out;
+  v1::JobSummary* s = summary_out.mutable_summary();
+  s->set_request_id(req.request_id);
+  s->set_stats_json(stats_json(result, info));
+  const IsolineStats& st = result.stats;
+  s->set_polylines(st.polylines);
+  s->set_closed_polylines(st.closed_polylines);
+  s->set_points(st.points);
+  s->set_crossed_faces(st.crossed_faces);
+  s->set_e_avg(st.e_avg);
+  s->set_e_max(st.e_max);
+  s->set_seconds_total(st.seconds.total);
+  s->set_field_description(info.field_description);
+
+  if (h.outputs().polylines())
+    wire::for_each_polyline_chunk(result.polylines, [&](v1::PolylineChunk&& c) {
+      check_cancel(cancel);
+      v1::JobOutput out;
+      *out.mutable_polylines() = std::move(c);
+      send(std::move(out));
+    });
+
+  const bool picture = h.outputs().picture();
+  CutResult cut;
+  if (h.outputs().cut()) {
+    check_cancel(cancel);
+    sink.progress("cut", 0, 1);
+    cut = cut_mesh(mesh, result, *field);
+    sink.progress("cut", 1, 1);
+    s->set_cut_json(cut_stats_json(cut, st.seconds.total));
+    s->set_seconds_cut(cut.stats.seconds);
+    for (double c : cut.sorted_isovalues) s->add_sorted_isovalues(c);
+    s->set_bands(cut.bands.size());
+    for (size_t b = 0; b < cut.bands.size(); ++b) {
+      wire::for_each_band_chunk(static_cast<uint32_t>(b), cut.bands[b], cut.band_original_vertex[b],
+                                [&](v1::CutMeshChunk&& c) {
+                                  check_cancel(cancel);
+                                  v1::JobOutput out;
+                                  *out.mutable_cut_mesh() = std::move(c);
+                                  send(std::move(out));
+                                });
+      // Sent bands are not needed again unless drawn.
+      if (!picture) cut.bands[b] = TriangleMesh();
+      cut.band_original_vertex[b] = {};
+    }
+  }
+
+  if (picture) {
+    check_cancel(cancel);
+    sink.progress("picture", 0, 1);
+    RenderScene scene;
+    if (h.outputs().cut())
+      for (const TriangleMesh& b : cut.bands) scene.bands.push_back(&b);
+    else
+      scene.mesh = &mesh;
+    scene.polylines = result.polylines;
+    const std::string png = render_to_bytes(scene, render_options(h.outputs().picture_options()));
+    sink.progress("picture", 1, 1);
+    for (size_t begin = 0; begin < png.size() || begin == 0; begin += kPicturePart) {
+      v1::JobOutput out;
+      v1::Picture* p = out.mutable_picture();
+      const size_t end = std::min(png.size(), begin + kPicturePart);
+      p->set_png(png.substr(begin, end - begin));
+      p->set_last(end == png.size());
+      send(std::move(out));
+      if (png.empty()) break;
+    }
+  }
+
+  check_cancel(cancel);
+  send(std::move(summary_out));
+}
+
+}  // namespace isoslice::server

@@ -1,0 +1,82 @@
+// Prometheus metrics in the text exposition format, served on their own
+// HTTP port (cpp-httplib) at GET /metrics, with GET /healthz for plain HTTP
+// probes.
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+namespace httplib {
+class Server;
+}
+
+namespace isoslice::server {
+
+/// Counters and the job latency histogram. Thread-safe.
+class Metrics {
+ public:
+  /// A job (Run call) ended with this status code after `seconds`.
+  void job_done(const char* code, double seconds);
+  /// An UploadMesh call ended with this status code.
+  void upload_done(const char* code);
+  void add_faces(uint64_t n) { faces_.fetch_add(n, std::memory_order_relaxed); }
+  void add_bytes_in(uint64_t n) { bytes_in_.fetch_add(n, std::memory_order_relaxed); }
+  void add_bytes_out(uint64_t n) { bytes_out_.fetch_add(n, std::memory_order_relaxed); }
+
+  /// Gauges read at scrape time.
+  struct Gauges {
+    uint64_t queue_depth = 0;     ///< Admitted jobs not computing yet (receiving input, waiting).
+    uint64_t busy_workers = 0;    ///< Pool workers running a task plus job drivers computing.
+    uint64_t workers = 0;         ///< Pool size.
+    uint64_t inflight_jobs = 0;   ///< Admitted jobs.
+    uint64_t inflight_uploads = 0;
+    uint64_t inflight_bytes = 0;  ///< Input bytes held by admitted jobs and uploads.
+    uint64_t mesh_cache_bytes = 0, mesh_cache_entries = 0;
+    bool serving = true;          ///< False while draining.
+  };
+
+  /// The text exposition of everything.
+  std::string render(const Gauges& g) const;
+
+  /// Upper bounds of the job_seconds buckets (+Inf implied).
+  static constexpr std::array<double, 12> kBuckets = {0.01, 0.05, 0.1, 0.25, 0.5, 1,
+                                                      2.5,  5,    10,  30,   60,  300};
+
+ private:
+  mutable std::mutex mutex_;
+  std::map<std::string, uint64_t> jobs_by_code_, uploads_by_code_;
+  std::array<uint64_t, kBuckets.size() + 1> bucket_counts_{};
+  double seconds_sum_ = 0;
+  uint64_t seconds_count_ = 0;
+  std::atomic<uint64_t> faces_{0}, bytes_in_{0}, bytes_out_{0};
+};
+
+/// The HTTP endpoint. Binds in the constructor (port 0 picks a free port)
+/// and serves on its own thread until stop() or destruction.
+class MetricsHttpServer {
+ public:
+  /// `listen` is "HOST:PORT" ("[::]:9090" for IPv6). Throws
+  /// std::runtime_error if it cannot bind.
+  MetricsHttpServer(const std::string& listen, std::function<std::string()> metrics,
+                    std::function<bool()> serving);
+  ~MetricsHttpServer();
+  int port() const { return port_; }
+  void stop();
+
+ private:
+  std::unique_ptr<httplib::Server> http_;
+  std::thread thread_;
+  int port_ = 0;
+};
+
+/// Splits "HOST:PORT" or "[V6]:PORT". Throws std::invalid_argument.
+std::pair<std::string, int> split_host_port(const std::string& address);
+
+}  // namespace isoslice::server
