@@ -1,10 +1,11 @@
 // isoslice: command-line front end.
 //
-// Arguments are parsed into a JobSpec first and only then run, so that a
-// remote mode can send the same JobSpec to the server instead of calling
-// run_local(). Exit codes: 0 success, 2 bad input (usage, files, mesh,
-// expression), 1 internal error. Errors are one line on stderr, prefixed
-// "isoslice: error: ".
+// Arguments are parsed into a JobSpec first and only then run: in process
+// (run_local), or with --server sent to an isoslice server (run_remote),
+// which computes the same result, so both write byte-identical files. Exit
+// codes: 0 success, 2 bad input (usage, files, mesh, expression; a server's
+// INVALID_ARGUMENT and NOT_FOUND), 1 internal error and other server
+// failures. Errors are one line on stderr, prefixed "isoslice: error: ".
 #include <algorithm>
 #include <cctype>
 #include <charconv>
@@ -14,11 +15,13 @@
 #include <cstdlib>
 #include <exception>
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <limits>
 #include <memory>
 #include <new>
 #include <optional>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -26,11 +29,18 @@
 #include <tuple>
 #include <vector>
 
+#include <unistd.h>
+
+#include "client/client.h"
+#include "client/render.h"
+#include "core/cut_mesh.h"
 #include "core/errors.h"
 #include "core/fields/builtins.h"
 #include "core/fields/field_spec.h"
-#include "core/cut_mesh.h"
-#include "client/render.h"
+#include "core/fields/geodesic.h"
+#include "core/fields/grid.h"
+#include "core/fields/point_cloud_distance.h"
+#include "core/fields/vertex_values.h"
 #include "core/isolines.h"
 #include "core/mesh.h"
 #include "core/mesh_io.h"
@@ -49,6 +59,14 @@ class UsageError : public std::runtime_error {
   explicit UsageError(const std::string& what) : std::runtime_error(what) {}
 };
 
+/// A call to the server failed: exit code 2 for the caller's mistakes
+/// (INVALID_ARGUMENT, NOT_FOUND), 1 otherwise.
+class RemoteError : public std::runtime_error {
+ public:
+  RemoteError(const std::string& what, int exit_code) : std::runtime_error(what), exit_code(exit_code) {}
+  int exit_code;
+};
+
 constexpr const char* kMainHelp =
     "isoslice " ISOSLICE_VERSION
     ": exact isolines of functions on triangle meshes\n"
@@ -58,15 +76,19 @@ constexpr const char* kMainHelp =
     "  isoslice render  (--mesh FILE [--lines L.obj] | --slice DIR) --out PNG [--view V]\n"
     "  isoslice slice   --mesh FILE --field ... --iso C[,C...] --out-dir DIR [--format obj|ply|off]\n"
     "                   [--png PNG]   cut the mesh into the pieces between isovalues\n"
-    "  isoslice functions      list the built-in functions\n"
+    "  isoslice functions [--server HOST:PORT]   list the built-in functions\n"
+    "  isoslice health --server HOST:PORT [--service NAME]   is the server SERVING?\n"
     "  isoslice --help         this text ('isoslice extract --help' for the options)\n"
     "  isoslice --version\n"
+    "\n"
+    "extract and slice run in this process, or with --server HOST:PORT[,HOST:PORT...]\n"
+    "on isoslice servers, with the same output files.\n"
     "\n"
     "Example:\n"
     "  isoslice extract --mesh bunny.off --normalize --field torus --iso 2,3,4 \\\n"
     "      --out bunny-torus.obj --stats bunny-torus.json\n"
     "\n"
-    "Exit status: 0 success, 2 bad input, 1 internal error.\n";
+    "Exit status: 0 success, 2 bad input, 1 internal error (or, for health, not serving).\n";
 
 constexpr const char* kExtractHelp =
     "Usage: isoslice extract --mesh FILE --field EXPR_OR_NAME --iso C[,C...] --out LINES.obj\n"
@@ -107,7 +129,7 @@ constexpr const char* kExtractHelp =
     "                         of C; full searches every face with interval bounds;\n"
     "                         off skips the search.\n"
     "  --threads T            Threads to use (default 0 = all). The output does not\n"
-    "                         depend on it.\n"
+    "                         depend on it. Local runs only.\n"
     "  --normalize            Map the mesh uniformly into [-1,1]^3 first (centred, longest\n"
     "                         side spanning [-1,1]), as the paper does for its inputs\n"
     "                         and its functions (the built-ins) expect. The output is\n"
@@ -121,7 +143,38 @@ constexpr const char* kExtractHelp =
     "  --quiet                Print nothing on success.\n"
     "  --help                 This text.\n"
     "\n"
+    "On a server (the output files are the same; stats and cut.json differ in timings):\n"
+    "  --server TARGET        HOST:PORT, several HOST:PORT,HOST:PORT (calls balanced\n"
+    "                         round robin, failed ones retried on the others), or a gRPC\n"
+    "                         target such as dns:///NAME:PORT.\n"
+    "  --mesh-id ID           Use a mesh uploaded before (instead of --mesh).\n"
+    "  --upload               Upload --mesh to the server's cache first, print its id,\n"
+    "                         then run the job on it.\n"
+    "  --token TOKEN          Bearer token for a server started with --auth_token;\n"
+    "  --token-file FILE      or read it from FILE.\n"
+    "  --tls                  Use TLS (system roots); implied by the next three.\n"
+    "  --tls-ca FILE          PEM root certificates to verify the server with.\n"
+    "  --tls-cert FILE        PEM client certificate and --tls-key FILE its key\n"
+    "  --tls-key FILE         (mutual TLS).\n"
+    "  --tls-server-name N    Verify the server's certificate for name N.\n"
+    "  --deadline SECONDS     Give up after this long (default: no limit).\n"
+    "  --request-id ID        Tag the job in the server's logs (x-request-id).\n"
+    "  A progress bar is drawn on stderr when it is a terminal (not with --quiet).\n"
+    "\n"
     "Flags take their value as '--flag value' or '--flag=value'.\n";
+
+constexpr const char* kHealthHelp =
+    "Usage: isoslice health --server TARGET [--service NAME] [--deadline SECONDS]\n"
+    "                       [--token T | --token-file F] [--tls] [--tls-ca F]\n"
+    "                       [--tls-cert F --tls-key F] [--tls-server-name N]\n"
+    "Asks the server's grpc.health.v1 service whether it is serving: the whole\n"
+    "server (default) or --service isoslice.v1.Isoslice. Prints the status; exit 0\n"
+    "when SERVING, 1 otherwise, 2 for a usage error. Default deadline 10 s.\n";
+
+constexpr const char* kFunctionsHelp =
+    "Usage: isoslice functions [--server TARGET [connection flags as for health]]\n"
+    "Lists the built-in functions: name, smoothness, expression and description;\n"
+    "with --server, those of the server.\n";
 
 /// Everything one extraction needs, independent of where it runs.
 struct JobSpec {
@@ -148,6 +201,21 @@ struct JobSpec {
   std::string format = "obj";  ///< slice: obj, ply or off.
   bool slice = false;      ///< The command is slice (pieces) rather than extract.
   bool quiet = false;
+
+  // Network mode (--server): where and how to connect, and the mesh cache.
+  std::string server;      ///< Empty: run in process.
+  std::string mesh_id;     ///< A mesh cached on the server instead of --mesh.
+  bool upload = false;     ///< Upload --mesh first, then run by its id.
+  std::string token, token_file;
+  bool tls = false;
+  std::string tls_ca, tls_cert, tls_key, tls_server_name;
+  double deadline = 0;     ///< Seconds; 0 = none.
+  std::string request_id;
+  std::string service;     ///< health: the service to ask about.
+  std::vector<std::string_view> seen;  ///< Every flag given, for the checks after parsing.
+  bool given(std::string_view flag) const {
+    return std::find(seen.begin(), seen.end(), flag) != seen.end();
+  }
 };
 
 // ---- Argument parsing ------------------------------------------------------
@@ -210,6 +278,26 @@ FlagDef data_field_flag(std::string_view name, FieldSpec::Kind kind) {
             (kind == FieldSpec::Kind::geodesic ? s.field_spec.sources : s.field_spec.path) = v;
             s.field_flags.push_back(name);
           }};
+}
+
+/// The flags that say how to reach a server (extract, slice, health, functions).
+std::vector<FlagDef> connection_flags() {
+  return {
+      {"--server", true, [](JobSpec& s, std::string_view v) { s.server = v; }},
+      {"--token", true, [](JobSpec& s, std::string_view v) { s.token = v; }},
+      {"--token-file", true, [](JobSpec& s, std::string_view v) { s.token_file = v; }},
+      {"--tls", false, [](JobSpec& s, std::string_view) { s.tls = true; }},
+      {"--tls-ca", true, [](JobSpec& s, std::string_view v) { s.tls_ca = v; }},
+      {"--tls-cert", true, [](JobSpec& s, std::string_view v) { s.tls_cert = v; }},
+      {"--tls-key", true, [](JobSpec& s, std::string_view v) { s.tls_key = v; }},
+      {"--tls-server-name", true, [](JobSpec& s, std::string_view v) { s.tls_server_name = v; }},
+      {"--deadline", true,
+       [](JobSpec& s, std::string_view v) {
+         s.deadline = parse_finite_double("--deadline", v);
+         if (s.deadline <= 0) throw UsageError("--deadline: must be > 0 seconds");
+       }},
+      {"--request-id", true, [](JobSpec& s, std::string_view v) { s.request_id = v; }},
+  };
 }
 
 const std::vector<FlagDef>& extract_flags() {
@@ -305,33 +393,37 @@ const std::vector<FlagDef>& extract_flags() {
        }},
       {"--normalize", false, [](JobSpec& s, std::string_view) { s.normalize = true; }},
       {"--quiet", false, [](JobSpec& s, std::string_view) { s.quiet = true; }},
+      {"--mesh-id", true, [](JobSpec& s, std::string_view v) { s.mesh_id = v; }},
+      {"--upload", false, [](JobSpec& s, std::string_view) { s.upload = true; }},
   };
-  return flags;
+  static const std::vector<FlagDef> all = [] {
+    std::vector<FlagDef> v = flags;
+    for (FlagDef& f : connection_flags()) v.push_back(std::move(f));
+    return v;
+  }();
+  return all;
 }
 
-/// Parses the arguments after "extract". Returns nullopt if --help was asked.
-std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args,
-                                     bool slice = false) {
-  JobSpec spec;
-  spec.slice = slice;
-  std::vector<std::string_view> seen;
+/// Parses `--flag value` / `--flag=value` arguments of `command` into `spec`.
+/// Returns false if --help was asked.
+bool parse_flags(std::string_view command, const std::vector<std::string_view>& args,
+                 const std::vector<FlagDef>& flags, JobSpec& spec) {
   for (size_t i = 0; i < args.size(); ++i) {
     std::string_view arg = args[i];
-    if (arg == "--help" || arg == "-h") return std::nullopt;
+    if (arg == "--help" || arg == "-h") return false;
     if (arg.substr(0, 2) != "--")
-      throw UsageError("extract: unexpected argument " + in_quotes(arg) +
-                       " (see 'isoslice extract --help')");
+      throw UsageError(std::string(command) + ": unexpected argument " + in_quotes(arg) +
+                       " (see 'isoslice " + std::string(command) + " --help')");
     size_t eq = arg.find('=');
     std::string_view name = arg.substr(0, eq);
     const FlagDef* flag = nullptr;
-    for (const FlagDef& f : extract_flags())
+    for (const FlagDef& f : flags)
       if (f.name == name) flag = &f;
     if (!flag)
-      throw UsageError("extract: unknown flag " + in_quotes(name) +
-                       " (see 'isoslice extract --help')");
-    for (std::string_view s : seen)
-      if (s == name) throw UsageError(std::string(name) + " given more than once");
-    seen.push_back(name);
+      throw UsageError(std::string(command) + ": unknown flag " + in_quotes(name) +
+                       " (see 'isoslice " + std::string(command) + " --help')");
+    if (spec.given(name)) throw UsageError(std::string(name) + " given more than once");
+    spec.seen.push_back(name);
 
     std::string_view value;
     if (eq != std::string_view::npos) {
@@ -347,8 +439,40 @@ std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args,
       throw UsageError(std::string(name) + " needs a non-empty value");
     flag->apply(spec, value);
   }
+  return true;
+}
 
-  for (auto [value_missing, name] : {std::pair{spec.mesh_path.empty(), "--mesh FILE"},
+/// Connection flags only make sense with a server, and mutual TLS needs both files.
+void check_connection_flags(const JobSpec& spec) {
+  if (spec.server.empty()) {
+    for (std::string_view f : {"--token", "--token-file", "--tls", "--tls-ca", "--tls-cert", "--tls-key",
+                               "--tls-server-name", "--deadline", "--request-id", "--mesh-id",
+                               "--upload"})
+      if (spec.given(f)) throw UsageError(std::string(f) + " needs --server HOST:PORT");
+    return;
+  }
+  if (spec.given("--token") && spec.given("--token-file"))
+    throw UsageError("--token and --token-file both give the token; use one");
+  if (spec.given("--tls-cert") != spec.given("--tls-key"))
+    throw UsageError("--tls-cert and --tls-key go together (mutual TLS)");
+}
+
+/// Parses the arguments after "extract". Returns nullopt if --help was asked.
+std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args,
+                                     bool slice = false) {
+  JobSpec spec;
+  spec.slice = slice;
+  if (!parse_flags("extract", args, extract_flags(), spec)) return std::nullopt;
+  check_connection_flags(spec);
+  const bool remote = !spec.server.empty();
+  if (remote && spec.given("--threads"))
+    throw UsageError("--threads applies to local runs; the server chooses its workers");
+  if (spec.given("--mesh") && spec.given("--mesh-id"))
+    throw UsageError("--mesh and --mesh-id both give the mesh; use one");
+  if (spec.upload && !spec.given("--mesh")) throw UsageError("--upload needs --mesh FILE");
+
+  for (auto [value_missing, name] : {std::pair{spec.mesh_path.empty() && spec.mesh_id.empty(),
+                                               remote ? "--mesh FILE (or --mesh-id ID)" : "--mesh FILE"},
                                      {spec.field_flags.empty(), "--field EXPR_OR_NAME (or another --field-* flag)"},
                                      {spec.isovalues.empty(), "--iso C[,C...]"},
                                      {slice ? spec.out_dir.empty() : spec.out_path.empty(),
@@ -372,9 +496,7 @@ std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args,
     throw UsageError(std::string("--normalize moves the mesh but not the data of ") +
                      std::string(spec.field_flags[0]) + "; give the mesh in the data's coordinates");
   // Each method has its own sampling flag; the other one would be ignored.
-  auto given = [&](std::string_view flag) {
-    return std::find(seen.begin(), seen.end(), flag) != seen.end();
-  };
+  auto given = [&](std::string_view flag) { return spec.given(flag); };
   if (spec.method == IsolineMethod::power && given("--plm-subdivisions"))
     throw UsageError("--plm-subdivisions needs --method plm");
   if (given("--interpolation") && kind != Kind::vertex_values && kind != Kind::grid)
@@ -505,7 +627,380 @@ void print_summary(const JobSpec& spec, const JobOutcome& job) {
               spec.stats_path.c_str());
 }
 
+// ---- Network mode ------------------------------------------------------------
+
+/// Writes `text` to `path` as is. Throws IoError naming the path.
+void write_text_file(const std::string& path, const std::string& text) {
+  std::FILE* f = std::fopen(path.c_str(), "wb");
+  if (!f) throw IoError("cannot write " + path);
+  bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+  ok = std::fclose(f) == 0 && ok;
+  if (!ok) throw IoError("cannot write " + path);
+}
+
+std::string read_text_file(const std::string& path, std::string_view flag) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError(std::string(flag) + ": cannot read " + in_quotes(path));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+/// The message for a failed call, with the exit code its status deserves.
+[[noreturn]] void throw_remote(const absl::Status& s, const std::string& server) {
+  const std::string msg(s.message());
+  switch (s.code()) {
+    case absl::StatusCode::kInvalidArgument:
+    case absl::StatusCode::kNotFound:
+      throw RemoteError(msg, 2);  // the server says what and where
+    case absl::StatusCode::kUnavailable:
+      throw RemoteError("cannot reach server at " + server + ": " + msg, 1);
+    case absl::StatusCode::kDeadlineExceeded:
+      throw RemoteError("server at " + server + ": deadline exceeded (--deadline): " + msg, 1);
+    case absl::StatusCode::kUnauthenticated:
+      throw RemoteError("server at " + server + " refused the call (UNAUTHENTICATED; --token?): " + msg, 1);
+    default:
+      throw RemoteError("server at " + server + ": " + absl::StatusCodeToString(s.code()) + ": " + msg, 1);
+  }
+}
+
+std::unique_ptr<Client> connect(const JobSpec& spec) {
+  ClientOptions o;
+  o.target = spec.server;
+  o.token = spec.token;
+  if (!spec.token_file.empty()) {
+    o.token = read_text_file(spec.token_file, "--token-file");
+    while (!o.token.empty() && std::isspace(static_cast<unsigned char>(o.token.back()))) o.token.pop_back();
+    if (o.token.empty()) throw UsageError("--token-file: " + in_quotes(spec.token_file) + " is empty");
+  }
+  o.tls = spec.tls;
+  o.tls_root_ca_file = spec.tls_ca;
+  o.tls_cert_file = spec.tls_cert;
+  o.tls_key_file = spec.tls_key;
+  o.tls_server_name = spec.tls_server_name;
+  o.deadline_seconds = spec.deadline;
+  auto client = std::make_unique<Client>(o);
+  // A target or TLS file we cannot use is the caller's to fix.
+  if (!client->status().ok()) throw UsageError("--server: " + std::string(client->status().message()));
+  return client;
+}
+
+/// A bar on stderr fed by the server's Progress messages; nothing unless
+/// enabled (stderr is a terminal and not --quiet).
+class ProgressBar {
+ public:
+  explicit ProgressBar(bool enabled) : enabled_(enabled) {}
+  ~ProgressBar() { clear(); }
+  ProgressBar(const ProgressBar&) = delete;
+  ProgressBar& operator=(const ProgressBar&) = delete;
+
+  void update(std::string_view phase, uint64_t done, uint64_t total) {
+    if (!enabled_) return;
+    const auto now = std::chrono::steady_clock::now();
+    if (phase == phase_ && done < total && now - last_ < std::chrono::milliseconds(50)) return;
+    phase_ = phase;
+    last_ = now;
+    constexpr int kWidth = 32;
+    const double frac = total ? std::min(1.0, static_cast<double>(done) / static_cast<double>(total)) : 0;
+    const int filled = static_cast<int>(frac * kWidth + 0.5);
+    std::string bar(filled, '#');
+    bar.append(kWidth - filled, '.');
+    std::fprintf(stderr, "\r%-13.13s [%s] %3d%%", phase_.c_str(), bar.c_str(),
+                 static_cast<int>(frac * 100 + 0.5));
+    std::fflush(stderr);
+    shown_ = true;
+  }
+
+  void clear() {
+    if (!shown_) return;
+    std::fputs("\r\033[K", stderr);
+    std::fflush(stderr);
+    shown_ = false;
+  }
+
+ private:
+  bool enabled_;
+  bool shown_ = false;
+  std::string phase_;
+  std::chrono::steady_clock::time_point last_{};
+};
+
+// Geodesic sources come inline ("12,57" or "v 12") or from a file, as in core.
+std::string geodesic_source_text(const std::string& sources) {
+  std::ifstream in(sources);
+  if (!in) return sources;
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+/// The number of values in a vertex values file (lines with a number once
+/// '#' comments and blanks are dropped), for a mesh known only by its id;
+/// read_vertex_values then checks every line, and the server the count.
+size_t count_value_lines(const std::string& path) {
+  std::ifstream in(path);
+  size_t n = 0;
+  std::string line;
+  while (std::getline(in, line)) {
+    line = line.substr(0, line.find('#'));
+    if (line.find_first_not_of(" \t\r\v\f") != std::string::npos) ++n;
+  }
+  return n;
+}
+
+/// Reads the field's data files into `field`'s in-memory members, which the
+/// client sends; `path` stays as the data's name. `mesh` is null for a mesh
+/// known only by its id.
+void load_field_data(const JobSpec& spec, FieldSpec& field, const TriangleMesh* mesh) {
+  using Kind = FieldSpec::Kind;
+  try {
+    switch (field.kind) {
+      case Kind::expression:
+        break;
+      case Kind::vertex_values:
+        field.vertex_values =
+            read_vertex_values(field.path, mesh ? mesh->num_vertices() : count_value_lines(field.path));
+        break;
+      case Kind::grid:
+        field.grid = read_grid(field.path);
+        break;
+      case Kind::mesh_distance: {
+        TriangleMesh ref = read_mesh(field.path);
+        field.reference_mesh = TriangleMesh{std::move(ref.positions), std::move(ref.triangles), {}, {}, {}};
+        break;
+      }
+      case Kind::point_cloud_distance:
+        field.points = read_point_cloud(field.path);
+        break;
+      case Kind::geodesic:
+        field.geodesic_sources = parse_geodesic_sources(geodesic_source_text(field.sources));
+        break;
+    }
+  } catch (const InvalidInput& e) {
+    throw InvalidInput(std::string(spec.field_flags[0]) + ": " + e.what());
+  }
+}
+
+PictureRequest::View picture_view(RenderOptions::View v) {
+  using V = RenderOptions::View;
+  using P = PictureRequest::View;
+  switch (v) {
+    case V::iso: return P::iso;
+    case V::front: return P::front;
+    case V::back: return P::back;
+    case V::top: return P::top;
+    case V::bottom: return P::bottom;
+    case V::left: return P::left;
+    case V::right: return P::right;
+  }
+  return P::iso;
+}
+
+/// What a job on the server produced, with the local mesh if there is one.
+struct RemoteOutcome {
+  TriangleMesh mesh;       ///< As the server sliced it (normalized if asked); empty with --mesh-id.
+  bool have_mesh = false;
+  JobResult result;
+  std::optional<UploadResult> upload;
+  double seconds_reading = 0;  ///< Mesh and field data read locally.
+  double seconds_total = 0;    ///< Reading, upload and the job.
+};
+
+RemoteOutcome run_remote(const JobSpec& spec) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::unique_ptr<Client> client = connect(spec);
+  RemoteOutcome out;
+  JobRequest job;
+  if (!spec.mesh_path.empty()) {
+    out.mesh = read_mesh(spec.mesh_path);
+    out.have_mesh = true;
+  }
+  job.field = spec.field_spec;
+  load_field_data(spec, job.field, out.have_mesh ? &out.mesh : nullptr);
+  out.seconds_reading = seconds_since(t0);
+
+  if (spec.upload) {
+    absl::StatusOr<UploadResult> up = client->upload_mesh(out.mesh, spec.mesh_path);
+    if (!up.ok()) throw_remote(up.status(), spec.server);
+    out.upload = *up;
+    job.mesh_id = up->mesh_id;
+  } else if (!spec.mesh_id.empty()) {
+    job.mesh_id = spec.mesh_id;
+  } else {
+    job.mesh = &out.mesh;
+  }
+  job.mesh_name = spec.mesh_path.empty() ? spec.mesh_id : spec.mesh_path;
+  job.isovalues = spec.isovalues;
+  job.method = spec.method;
+  if (spec.method == IsolineMethod::power)
+    job.samples = spec.samples;
+  else
+    job.plm_subdivisions = spec.plm_subdivisions;
+  job.tolerance = spec.tolerance;
+  job.hidden_search = !spec.hidden_search               ? HiddenSearch::off
+                      : spec.hidden_search_reach == 0 ? HiddenSearch::full
+                                                      : HiddenSearch::automatic;
+  job.normalize = spec.normalize;
+  job.want_cut = spec.slice;
+  // Pictures are drawn here from the results, with the code local runs use,
+  // unless only the server has the mesh.
+  job.want_picture = !spec.png_path.empty() && !spec.slice && !out.have_mesh;
+  job.picture = {picture_view(spec.render.view), spec.render.width, spec.render.height,
+                 spec.render.up == RenderOptions::Up::y};
+  job.request_id = spec.request_id;
+
+  ProgressBar bar(!spec.quiet && isatty(STDERR_FILENO));
+  absl::StatusOr<JobResult> r =
+      client->run(job, [&bar](std::string_view phase, uint64_t done, uint64_t total) {
+        bar.update(phase, done, total);
+      });
+  bar.clear();
+  if (!r.ok()) throw_remote(r.status(), spec.server);
+  out.result = std::move(*r);
+  if (out.have_mesh && spec.normalize) normalize_to_unit_cube(out.mesh);
+  out.seconds_total = seconds_since(t0);
+  return out;
+}
+
+/// A number member of the stats JSON (one member per line), or nullopt.
+std::optional<double> json_number(const std::string& json, std::string_view key) {
+  const std::string needle = "\"" + std::string(key) + "\": ";
+  size_t at = json.find(needle);
+  if (at == std::string::npos) return std::nullopt;
+  const char* begin = json.c_str() + at + needle.size();
+  char* end = nullptr;
+  double v = std::strtod(begin, &end);
+  if (end == begin) return std::nullopt;
+  return v;
+}
+
+size_t json_count(const std::string& json, std::string_view key) {
+  std::optional<double> v = json_number(json, key);
+  return v && *v > 0 ? static_cast<size_t>(*v) : 0;
+}
+
+IsolineResult polylines_of(JobResult& r) {
+  IsolineResult out;
+  out.isovalues = r.isovalues;
+  out.polylines = std::move(r.polylines);
+  return out;
+}
+
+void print_remote_summary(const JobSpec& spec, const RemoteOutcome& job, const std::string& written) {
+  const JobResult& r = job.result;
+  const std::string& stats = r.stats_json;
+  const std::string mesh = spec.mesh_path.empty() ? "mesh " + spec.mesh_id : spec.mesh_path;
+  std::printf("mesh    %s: %llu faces, %llu vertices%s\n", mesh.c_str(),
+              static_cast<unsigned long long>(r.num_faces),
+              static_cast<unsigned long long>(r.num_vertices),
+              spec.normalize ? " (normalized to [-1,1]^3)" : "");
+  if (job.upload)
+    std::printf("upload  mesh id %s (%s, %llu bytes on the server)\n", job.upload->mesh_id.c_str(),
+                job.upload->already_cached ? "already cached" : "stored",
+                static_cast<unsigned long long>(job.upload->bytes));
+  std::printf("field   %s\n", r.field_description.c_str());
+  if (spec.method == IsolineMethod::plm)
+    std::printf("method  plm, K = %d%s\n", spec.plm_subdivisions,
+                spec.plm_subdivisions == 1 ? " (linear interpolation on the mesh)"
+                                           : " (edges split into K)");
+  else
+    std::printf("method  power, %d samples per edge\n", spec.samples);
+  std::printf("result  %llu crossed faces, %llu polylines (%llu closed), %llu points\n",
+              static_cast<unsigned long long>(r.crossed_faces),
+              static_cast<unsigned long long>(r.num_polylines),
+              static_cast<unsigned long long>(r.closed_polylines),
+              static_cast<unsigned long long>(r.points));
+  std::printf("error   E_avg %.3g, E_max %.3g (|f - c| along the segments)\n", r.e_avg, r.e_max);
+  std::printf("time    %.3f s extraction on %zu server threads, %.3f s end to end, %.3f s reading\n",
+              r.seconds_extraction, json_count(stats, "threads"), job.seconds_total,
+              job.seconds_reading);
+  const WireStats& w = r.wire;
+  std::printf("server  %s, request %s: sent %llu messages (%llu bytes), received %llu (%llu bytes), "
+              "first result after %.3f s%s\n",
+              spec.server.c_str(), r.request_id.c_str(),
+              static_cast<unsigned long long>(w.messages_sent),
+              static_cast<unsigned long long>(w.bytes_sent),
+              static_cast<unsigned long long>(w.messages_received),
+              static_cast<unsigned long long>(w.bytes_received), w.seconds_to_first_result,
+              w.attempts > 1 ? (", " + std::to_string(w.attempts) + " attempts").c_str() : "");
+  if (size_t n = json_count(stats, "degenerate_faces")) std::printf("note    %zu zero-area faces skipped\n", n);
+  if (size_t n = json_count(stats, "nan_points"))
+    std::printf("note    f is NaN or infinite at %zu samples; %zu faces skipped\n", n,
+                json_count(stats, "nan_faces_total"));
+  if (size_t n = json_count(stats, "unconverged_points"))
+    std::printf("note    %zu points missed the refinement tolerance\n", n);
+  if (size_t n = json_count(stats, "unresolved_regions"))
+    std::printf("note    %zu regions may hide unresolved isoline pieces\n", n);
+  if (!written.empty()) std::printf("wrote   %s\n", written.c_str());
+}
+
+int run_extract_remote(const JobSpec& spec) {
+  check_output_directory("--out", spec.out_path);
+  if (!spec.stats_path.empty()) check_output_directory("--stats", spec.stats_path);
+  if (!spec.png_path.empty()) check_output_directory("--png", spec.png_path);
+  RemoteOutcome job = run_remote(spec);
+  IsolineResult lines = polylines_of(job.result);
+  write_polylines_obj(lines, spec.out_path);
+  if (!spec.stats_path.empty()) write_text_file(spec.stats_path, job.result.stats_json);
+  if (!spec.png_path.empty()) {
+    if (job.have_mesh) {
+      render_png(RenderScene{&job.mesh, {}, lines.polylines}, spec.png_path, spec.render);
+    } else {
+      if (job.result.png.empty()) throw RemoteError("server at " + spec.server + " sent no picture", 1);
+      write_text_file(spec.png_path, job.result.png);
+    }
+  }
+  if (!spec.quiet) {
+    print_remote_summary(spec, job,
+                         spec.out_path + (spec.stats_path.empty() ? "" : ", " + spec.stats_path));
+    if (!spec.png_path.empty()) std::printf("picture %s\n", spec.png_path.c_str());
+  }
+  return 0;
+}
+
+int run_slice_remote(const JobSpec& spec) {
+  std::error_code ec;
+  std::filesystem::create_directories(spec.out_dir, ec);
+  if (!std::filesystem::is_directory(spec.out_dir))
+    throw IoError("--out-dir: cannot create " + in_quotes(spec.out_dir));
+  if (!spec.stats_path.empty()) check_output_directory("--stats", spec.stats_path);
+  if (!spec.png_path.empty()) check_output_directory("--png", spec.png_path);
+  RemoteOutcome job = run_remote(spec);
+  const std::vector<TriangleMesh>& bands = job.result.bands;
+  const std::string dir = spec.out_dir + "/";
+  std::vector<std::string> written;
+  for (size_t b = 0; b < bands.size(); ++b) {
+    std::string name = bands.size() == 2 ? (b == 0 ? "below" : "above") : "band-" + std::to_string(b);
+    written.push_back(dir + name + "." + spec.format);
+    write_mesh(bands[b], written.back());
+  }
+  IsolineResult lines = polylines_of(job.result);
+  write_polylines_obj(lines, dir + "isolines.obj");
+  if (!spec.stats_path.empty()) write_text_file(spec.stats_path, job.result.stats_json);
+  write_text_file(dir + "cut.json", job.result.cut_json);
+  if (!spec.png_path.empty()) {
+    RenderScene scene;
+    for (const TriangleMesh& b : bands) scene.bands.push_back(&b);
+    scene.polylines = lines.polylines;
+    render_png(scene, spec.png_path, spec.render);
+  }
+  if (!spec.quiet) {
+    print_remote_summary(spec, job, spec.stats_path);
+    const std::string& cut = job.result.cut_json;
+    std::printf("cut     %zu faces in, %zu out (%zu split), min angle %.2f deg, area %.12g -> %.12g, "
+                "%.3f s\n",
+                json_count(cut, "faces_in"), json_count(cut, "faces_out"), json_count(cut, "cut_faces"),
+                json_number(cut, "min_angle_degrees").value_or(0), json_number(cut, "area_in").value_or(0),
+                json_number(cut, "area_out").value_or(0), job.result.seconds_cut);
+    for (const std::string& w : written) std::printf("wrote   %s\n", w.c_str());
+    std::printf("wrote   %sisolines.obj, %scut.json\n", dir.c_str(), dir.c_str());
+    if (!spec.png_path.empty()) std::printf("picture %s\n", spec.png_path.c_str());
+  }
+  return 0;
+}
+
 int run_extract(const JobSpec& spec) {
+  if (!spec.server.empty()) return run_extract_remote(spec);
   check_output_directory("--out", spec.out_path);
   if (!spec.stats_path.empty()) check_output_directory("--stats", spec.stats_path);
   JobOutcome job = run_local(spec);
@@ -522,6 +1017,7 @@ int run_extract(const JobSpec& spec) {
 
 // slice: the pieces between isovalues, the isolines, and optionally a picture.
 int run_slice(const JobSpec& spec) {
+  if (!spec.server.empty()) return run_slice_remote(spec);
   std::error_code ec;
   std::filesystem::create_directories(spec.out_dir, ec);
   if (!std::filesystem::is_directory(spec.out_dir))
@@ -539,15 +1035,8 @@ int run_slice(const JobSpec& spec) {
   }
   write_polylines_obj(job.result, dir + "isolines.obj");
   if (!spec.stats_path.empty()) write_stats_json(job.result, job.info, spec.stats_path);
-  {
-    // The cut's own figures next to the pieces.
-    std::FILE* f = std::fopen((dir + "cut.json").c_str(), "w");
-    if (!f) throw IoError("cannot write " + dir + "cut.json");
-    const std::string text = cut_stats_json(cut, job.result.stats.seconds.total);
-    bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
-    ok = std::fclose(f) == 0 && ok;
-    if (!ok) throw IoError("cannot write " + dir + "cut.json");
-  }
+  // The cut's own figures next to the pieces.
+  write_text_file(dir + "cut.json", cut_stats_json(cut, job.result.stats.seconds.total));
   if (!spec.png_path.empty()) {
     RenderScene scene;
     for (const TriangleMesh& b : cut.bands) scene.bands.push_back(&b);
@@ -641,13 +1130,64 @@ int run_render(const std::vector<std::string_view>& args) {
   return 0;
 }
 
-int run_functions() {
-  for (const BuiltinFunction& f : builtin_functions()) {
-    std::printf("%-12s %-10s %s\n", f.name.c_str(), f.smooth ? "smooth" : "non-smooth",
-                f.expression.c_str());
-    if (!f.description.empty()) std::printf("%-12s %-10s %s\n", "", "", f.description.c_str());
+void print_function(const std::string& name, bool smooth, const std::string& expression,
+                    const std::string& description) {
+  std::printf("%-12s %-10s %s\n", name.c_str(), smooth ? "smooth" : "non-smooth", expression.c_str());
+  if (!description.empty()) std::printf("%-12s %-10s %s\n", "", "", description.c_str());
+}
+
+// functions: the built-ins, of this build or of a server.
+int run_functions(const std::vector<std::string_view>& args) {
+  JobSpec spec;
+  if (!parse_flags("functions", args, connection_flags(), spec)) {
+    std::fputs(kFunctionsHelp, stdout);
+    return 0;
   }
+  check_connection_flags(spec);
+  if (spec.server.empty()) {
+    for (const BuiltinFunction& f : builtin_functions())
+      print_function(f.name, f.smooth, f.expression, f.description);
+    return 0;
+  }
+  if (!spec.given("--deadline")) spec.deadline = 10;
+  absl::StatusOr<FunctionList> list = connect(spec)->list_functions();
+  if (!list.ok()) throw_remote(list.status(), spec.server);
+  for (const RemoteFunction& f : list->functions)
+    print_function(f.name, f.smooth, f.expression, f.description);
   return 0;
+}
+
+// health: grpc.health.v1 Check. Exit 0 only when SERVING.
+int run_health(const std::vector<std::string_view>& args) {
+  JobSpec spec;
+  std::vector<FlagDef> flags = connection_flags();
+  flags.push_back({"--service", true, [](JobSpec& s, std::string_view v) { s.service = v; }});
+  if (!parse_flags("health", args, flags, spec)) {
+    std::fputs(kHealthHelp, stdout);
+    return 0;
+  }
+  if (spec.server.empty()) throw UsageError("health: missing --server HOST:PORT (see 'isoslice health --help')");
+  check_connection_flags(spec);
+  if (!spec.given("--deadline")) spec.deadline = 10;
+  absl::StatusOr<bool> serving = connect(spec)->health(spec.service);
+  const std::string what = spec.service.empty() ? "" : " service " + in_quotes(spec.service);
+  if (!serving.ok()) {
+    if (serving.status().code() == absl::StatusCode::kNotFound)
+      throw RemoteError("server at " + spec.server + " does not know" + what + ": " +
+                            std::string(serving.status().message()),
+                        1);
+    try {
+      throw_remote(serving.status(), spec.server);
+    } catch (const RemoteError& e) {
+      throw RemoteError(e.what(), 1);  // any failure is "not healthy", not bad input
+    }
+  }
+  if (*serving) {
+    std::printf("SERVING\n");
+    return 0;
+  }
+  std::printf("NOT_SERVING\n");
+  throw RemoteError("server at " + spec.server + what + " is NOT_SERVING", 1);
 }
 
 int run(const std::vector<std::string_view>& args) {
@@ -683,10 +1223,8 @@ int run(const std::vector<std::string_view>& args) {
     return run_slice(*spec);
   }
   if (cmd == "render") return run_render(rest);
-  if (cmd == "functions") {
-    if (!rest.empty()) throw UsageError("functions: unexpected argument " + in_quotes(rest[0]));
-    return run_functions();
-  }
+  if (cmd == "functions") return run_functions(rest);
+  if (cmd == "health") return run_health(rest);
   if (cmd.substr(0, 1) == "-")
     throw UsageError("unknown option " + in_quotes(cmd) + " (see 'isoslice --help')");
   throw UsageError("unknown command " + in_quotes(cmd) + " (see 'isoslice --help')");
@@ -718,6 +1256,8 @@ int main(int argc, char** argv) {
     return run(args);
   } catch (const UsageError& e) {
     return fail(2, "error", e.what());
+  } catch (const RemoteError& e) {
+    return fail(e.exit_code, "error", e.what());
   } catch (const InvalidInput& e) {
     return fail(2, "error", e.what());
   } catch (const IoError& e) {
