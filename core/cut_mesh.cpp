@@ -61,17 +61,16 @@ uint64_t edge_key(uint32_t a, uint32_t b) {
   return (uint64_t(a) << 32) | b;
 }
 
-double triangle_min_angle(Vec3 a, Vec3 b, Vec3 c) {
-  const Vec3 p[3] = {a, b, c};
-  double best = 180;
-  for (int k = 0; k < 3; ++k) {
-    Vec3 u = p[(k + 1) % 3] - p[k], v = p[(k + 2) % 3] - p[k];
-    double nu = norm(u), nv = norm(v);
-    if (nu == 0 || nv == 0) return 0;
-    double ang = std::atan2(norm(cross(u, v)), dot(u, v)) * 180 / M_PI;
-    best = std::min(best, ang);
-  }
-  return best;
+// Sine of a triangle's smallest angle (the one opposite its shortest side,
+// never above 60 degrees, so the sine orders angles): 2 * area / (b * c)
+// with b, c the two longer sides. One cross product instead of three atan2.
+double triangle_min_angle_sine(Vec3 a, Vec3 b, Vec3 c) {
+  const double ab = norm2(b - a), bc = norm2(c - b), ca = norm2(a - c);
+  const double shortest = std::min({ab, bc, ca});
+  if (!(shortest > 0)) return 0;
+  const double longer_product = std::sqrt(ab * bc * ca / shortest);
+  if (!(longer_product > 0)) return 0;
+  return std::min(1.0, norm(cross(b - a, c - a)) / longer_product);
 }
 
 }  // namespace
@@ -124,6 +123,8 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
   }
   std::vector<uint32_t> crossing_gid(isolines.crossings.size(), kNoFace);
   std::unordered_map<uint64_t, std::vector<uint32_t>> edge_crossings;
+  // Vertices of edges with crossings: faces without one skip the lookups.
+  std::vector<uint8_t> near_crossing(nv, 0);
   for (size_t i = 0; i < isolines.crossings.size(); ++i) {
     const Crossing& c = isolines.crossings[i];
     if (crossing_rank(uint32_t(i)) < 0) continue;
@@ -145,6 +146,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     r.w = {1 - c.t, c.t, 0};
     recipe.push_back(r);
     edge_crossings[edge_key(e.v0, e.v1)].push_back(uint32_t(i));
+    near_crossing[e.v0] = near_crossing[e.v1] = 1;
   }
 
   // Pieces per face (CSR).
@@ -175,7 +177,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     bool any_crossing = false;
     for (int k = 0; k < 3; ++k) {
       uint32_t a = cv[k], b = cv[(k + 1) % 3];
-      if (a == b) continue;
+      if (a == b || !near_crossing[a] || !near_crossing[b]) continue;
       auto it = edge_crossings.find(edge_key(a, b));
       if (it == edge_crossings.end()) continue;
       for (uint32_t c : it->second) {
@@ -325,15 +327,19 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
         return false;
       };
       size_t inserted = 0;
-      std::vector<std::pair<Point2, double>> candidates;  // circumcentre, angle to beat
-      auto min_angle_2d = [&](FaceHandle fh) {
+      std::vector<std::pair<Point2, double>> candidates;  // circumcentre, angle sine to beat
+      // Sine of the smallest angle (at most 60 degrees, so sines order the
+      // angles): |cross| over the product of the two longer sides.
+      const double target_sine = std::sin(std::min(target, 60.0) * M_PI / 180);
+      auto min_angle_sine_2d = [&](FaceHandle fh) {
         Vec2 x[3] = {pt(fh->vertex(0)), pt(fh->vertex(1)), pt(fh->vertex(2))};
-        double a = 180;
-        for (int k = 0; k < 3; ++k) {
-          Vec2 u = x[(k + 1) % 3] - x[k], v = x[(k + 2) % 3] - x[k];
-          a = std::min(a, std::atan2(std::abs(cross(u, v)), dot(u, v)) * 180 / M_PI);
-        }
-        return a;
+        const double l0 = dot(x[1] - x[0], x[1] - x[0]), l1 = dot(x[2] - x[1], x[2] - x[1]),
+                     l2 = dot(x[0] - x[2], x[0] - x[2]);
+        const double shortest = std::min({l0, l1, l2});
+        if (!(shortest > 0)) return 0.0;
+        const double longer = std::sqrt(l0 * l1 * l2 / shortest);
+        if (!(longer > 0)) return 0.0;
+        return std::min(1.0, std::abs(cross(x[1] - x[0], x[2] - x[0])) / longer);
       };
       for (int pass = 0; pass < opts.refine_passes && inserted < budget; ++pass) {
         candidates.clear();
@@ -341,8 +347,8 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
           Vec2 x[3] = {pt(fit->vertex(0)), pt(fit->vertex(1)), pt(fit->vertex(2))};
           auto lc = bary((1.0 / 3) * (x[0] + x[1] + x[2]));
           if (lc[0] <= 0 || lc[1] <= 0 || lc[2] <= 0) continue;  // outside sliver
-          const double a = min_angle_2d(fit);
-          if (a >= target) continue;
+          const double a = min_angle_sine_2d(fit);
+          if (a >= target_sine) continue;
           // Circumcentre (CGAL's asserts on a flat triangle; skip those).
           const Vec2 ab = x[1] - x[0], ac = x[2] - x[0];
           const double den = 2 * cross(ab, ac);
@@ -373,7 +379,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
           bool better = true;
           auto fc = cdt.incident_faces(h), done = fc;
           do {
-            if (cdt.is_infinite(fc) || min_angle_2d(fc) < beat) better = false;
+            if (cdt.is_infinite(fc) || min_angle_sine_2d(fc) < beat) better = false;
           } while (better && ++fc != done);
           if (!better) {
             cdt.remove(h);
@@ -499,7 +505,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     }
     band_tris[b].push_back(uint32_t(i));
   }
-  double min_angle = 180;
+  double min_angle_sine = 1;
   for (size_t b = 0; b < num_bands; ++b) {
     TriangleMesh& m = out.bands[b];
     std::vector<uint32_t>& orig = out.band_original_vertex[b];
@@ -543,13 +549,15 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     for (uint32_t i : band_tris[b]) {
       const auto& g = tris[i].g;
       m.triangles.insert(m.triangles.end(), {local[g[0]], local[g[1]], local[g[2]]});
-      min_angle = std::min(min_angle, triangle_min_angle(gpos[g[0]], gpos[g[1]], gpos[g[2]]));
+      min_angle_sine =
+          std::min(min_angle_sine, triangle_min_angle_sine(gpos[g[0]], gpos[g[1]], gpos[g[2]]));
     }
     for (uint32_t g : used) local[g] = kNoFace;
     out.stats.faces_out += m.num_faces();
     out.stats.area_out += surface_area(m);
   }
-  out.stats.min_angle_degrees = out.stats.faces_out ? min_angle : 0;
+  out.stats.min_angle_degrees =
+      out.stats.faces_out ? std::asin(min_angle_sine) * 180 / M_PI : 0;
   out.stats.area_in = surface_area(mesh);
 
   if (opts.seam_mesh) {

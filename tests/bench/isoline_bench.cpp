@@ -6,7 +6,7 @@
 // core's own statistics (|f - c| along the output segments, paper 4.1).
 //
 // Usage: isoslice-bench [--data DIR] [--threads T] [--repeat N] [--quick]
-//                       [--cases all|table2|table3|speed|fields] [--json FILE]
+//                       [--cases all|table2|table3|speed|fields|cut] [--json FILE]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -26,6 +26,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/cut_mesh.h"
 #include "core/fields/builtins.h"
 #include "core/fields/geodesic.h"
 #include "core/fields/grid.h"
@@ -62,7 +63,7 @@ struct Args {
   if (msg) std::fprintf(stderr, "isoslice-bench: %s\n", msg);
   std::fprintf(stderr,
                "usage: isoslice-bench [--data DIR] [--threads T] [--repeat N] [--quick]\n"
-               "                      [--cases all|table2|table3|speed|fields] [--json FILE]\n");
+               "                      [--cases all|table2|table3|speed|fields|cut] [--json FILE]\n");
   std::exit(msg ? 2 : 0);
 }
 
@@ -96,7 +97,7 @@ Args parse_args(int argc, char** argv) {
     } else if (s == "--cases") {
       a.cases = value();
       if (a.cases != "all" && a.cases != "table2" && a.cases != "table3" && a.cases != "speed" &&
-          a.cases != "fields")
+          a.cases != "fields" && a.cases != "cut")
         usage(("--cases: unknown group '" + a.cases + "'").c_str());
     } else if (s == "--json") {
       a.json = value();
@@ -964,6 +965,73 @@ Table fields_table(const Args& args) {
   return t;
 }
 
+// Slicing (issue 4): cut time next to extraction time on real meshes, for
+// Table 1 functions at 1, 3 and 10 isovalues spread over the field's range
+// on the mesh; triangle counts, minimum angle and area error.
+Table cut_table(const Args& args) {
+  Table t;
+  t.title = "slicing: cut vs extraction (power, N=10)";
+  t.headers = {"mesh", "faces", "function", "isovalues", "ms extract", "ms cut", "cut/extract",
+               "faces out", "split faces", "min angle deg", "area rel. error", "skipped"};
+  std::vector<std::string> meshes = {"bear.off", "bunny00.off"};
+  if (args.quick) meshes = {"bear.off"};
+  const char* funcs[] = {"ellipsoid", "torus", "bean", "crosstorus"};
+  const int reps = std::max(3, args.repeat);
+  for (const std::string& name : meshes) {
+    TriangleMesh mesh;
+    try {
+      mesh = read_mesh(args.data + "/" + name);
+    } catch (const std::exception& e) {
+      std::printf("cut table: %s\n", e.what());
+      continue;
+    }
+    normalize_to_unit_cube(mesh);
+    for (const char* fn : funcs) {
+      auto field = make_expression_field(fn);
+      // The field's range over the vertices; isovalues at interior quantiles.
+      std::vector<Vec3> pts(mesh.num_vertices()), grads(pts.size());
+      std::vector<uint32_t> faces(pts.size(), 0);
+      std::vector<double> vals(pts.size());
+      for (size_t v = 0; v < pts.size(); ++v) pts[v] = mesh.vertex(v);
+      field->evaluate(pts, faces, vals, grads);
+      std::sort(vals.begin(), vals.end());
+      for (int n_iso : {1, 3, 10}) {
+        std::vector<double> iso;
+        for (int k = 0; k < n_iso; ++k)
+          iso.push_back(vals[static_cast<size_t>((k + 0.5) / n_iso * (vals.size() - 1))]);
+        std::vector<double> te, tc;
+        CutResult cut;
+        try {
+          for (int r = 0; r < reps; ++r) {
+            IsolineOptions opts;
+            opts.threads = args.threads;
+            IsolineResult res = extract_isolines(mesh, *field, iso, opts);
+            cut = cut_mesh(mesh, res, *field);
+            te.push_back(res.stats.seconds.total);
+            tc.push_back(cut.stats.seconds);
+          }
+        } catch (const std::exception& e) {
+          t.rows.push_back({text(name), count(mesh.num_faces()), text(fn), integer(n_iso),
+                            text(std::string("error: ") + e.what())});
+          continue;
+        }
+        const auto& cs = cut.stats;
+        const double e_med = median(te), c_med = median(tc);
+        t.rows.push_back({text(name), count(mesh.num_faces()), text(fn), integer(n_iso), ms(e_med),
+                          ms(c_med), ratio(c_med / e_med), count(cs.faces_out), count(cs.cut_faces),
+                          {fmt("%.3g", cs.min_angle_degrees), cs.min_angle_degrees},
+                          sci(std::abs(cs.area_out - cs.area_in) / cs.area_in),
+                          count(cs.skipped_faces)});
+      }
+    }
+  }
+  t.notes.push_back("Medians of " + std::to_string(reps) +
+                    " runs, extraction and cut measured side by side in each run. Target: "
+                    "cut/extract <= 1 (cutting adds at most the extraction's time).");
+  t.notes.push_back("Isovalues at the (k+0.5)/n quantiles of f over the mesh's vertices.");
+  return t;
+}
+
 int main(int argc, char** argv) {
   Args args = parse_args(argc, argv);
   Bench bench(args);
@@ -971,6 +1039,7 @@ int main(int argc, char** argv) {
   const bool do3 = args.cases == "all" || args.cases == "table3";
   const bool dos = args.cases == "all" || args.cases == "speed";
   const bool dof = args.cases == "all" || args.cases == "fields";
+  const bool doc = args.cases == "all" || args.cases == "cut";
 
   std::printf("# isoslice benchmark\n\n");
   std::printf("repeat=%d (medians), threads=%u (0 = all: %u hardware threads), quick=%s, cases=%s, "
@@ -1039,6 +1108,11 @@ int main(int argc, char** argv) {
     } catch (const std::exception& e) {
       std::printf("fields table: %s\n\n", e.what());
     }
+  }
+  if (doc) {
+    Table t = cut_table(args);
+    print_table(stdout, t);
+    tables.push_back(std::move(t));
   }
   if (!all.empty()) {
     Table o;
