@@ -28,6 +28,11 @@ if(ISOSLICE_BUILD_TESTS)
     get_filename_component(test_name ${test_source} NAME_WE)
     isoslice_test(${test_name} isoslice_fields)
   endforeach()
+  # A second-language client: Python stubs generated from proto/ at test time.
+  add_test(NAME python_client_test
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.sh
+                   ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${PROJECT_SOURCE_DIR})
+  set_tests_properties(python_client_test PROPERTIES TIMEOUT 300)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh)
     add_test(NAME cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh
              ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${CMAKE_CURRENT_SOURCE_DIR}/data)
