@@ -37,6 +37,12 @@ if(ISOSLICE_BUILD_TESTS)
     add_test(NAME cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh
              ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${CMAKE_CURRENT_SOURCE_DIR}/data)
   endif()
+  if(TARGET isoslice-server AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/remote_cli_test.sh)
+    # The CLI's --server mode against real isoslice-server processes.
+    add_test(NAME remote_cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/remote_cli_test.sh
+             ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${CMAKE_CURRENT_SOURCE_DIR}/data)
+    set_tests_properties(remote_cli_test PROPERTIES TIMEOUT 600)
+  endif()
 endif()
 
 if(ISOSLICE_BUILD_BENCH AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
