@@ -125,6 +125,15 @@ void check_header(const v1::JobHeader& h, uint64_t nv, uint64_t nf, const Limits
   }
 
   const v1::Outputs& out = h.outputs();
+  if (h.face_end() != 0 || h.face_begin() != 0) {
+    const uint64_t end = h.face_end() != 0 ? h.face_end() : nf;
+    if (h.face_begin() > end || end > nf)
+      throw InvalidInput("header: face range [" + std::to_string(h.face_begin()) + ", " + std::to_string(end) +
+                         ") does not fit the mesh's " + std::to_string(nf) + " faces");
+    if (out.cut() && (h.face_begin() != 0 || end != nf))
+      throw InvalidInput("header: outputs.cut needs the whole mesh, not the shard [" +
+                         std::to_string(h.face_begin()) + ", " + std::to_string(end) + ")");
+  }
   if (out.picture()) {
     const v1::PictureOptions& p = out.picture_options();
     if (!v1::PictureOptions::View_IsValid(p.view()))

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <iterator>
 #include <vector>
@@ -98,6 +99,50 @@ std::string field_label(const v1::FieldDescription& f) {
 
 constexpr size_t kPicturePart = 1 << 20;
 
+// outputs.pieces: all crossings, then all pieces (isoslice.proto PieceChunk),
+// chunks of about wire::kChunkElements numbers.
+void for_each_piece_chunk(const IsolineResult& r, const std::function<void(v1::PieceChunk&&)>& emit) {
+  v1::PieceChunk chunk;
+  size_t in_chunk = 0;
+  auto flush = [&](size_t next) {
+    if (in_chunk > 0 && in_chunk + next > wire::kChunkElements) {
+      emit(std::move(chunk));
+      chunk = v1::PieceChunk();
+      in_chunk = 0;
+    }
+    in_chunk += next;
+  };
+  for (size_t i = 0; i < r.crossings.size(); ++i) {
+    flush(7);
+    const Crossing& c = r.crossings[i];
+    v1::CrossingMessage* m = chunk.add_crossings();
+    m->set_iso(i < r.crossing_iso.size() ? r.crossing_iso[i] : 0);
+    m->set_edge(c.edge);
+    m->set_vertex(c.vertex);
+    m->set_t(c.t);
+    m->set_x(c.position.x);
+    m->set_y(c.position.y);
+    m->set_z(c.position.z);
+  }
+  for (const CurvePiece& p : r.pieces) {
+    flush(5 + 3 * p.interior.size());
+    v1::PieceMessage* m = chunk.add_pieces();
+    m->set_face(p.face);
+    m->set_iso(p.iso);
+    m->set_begin(p.begin);
+    m->set_end(p.end);
+    m->set_edge(p.edge);
+    auto* pts = m->mutable_interior();
+    pts->Reserve(static_cast<int>(3 * p.interior.size()));
+    for (const Vec3& q : p.interior) {
+      pts->AddAlreadyReserved(q.x);
+      pts->AddAlreadyReserved(q.y);
+      pts->AddAlreadyReserved(q.z);
+    }
+  }
+  if (chunk.crossings_size() > 0 || chunk.pieces_size() > 0) emit(std::move(chunk));
+}
+
 }  // namespace
 
 std::unique_ptr<Field> make_expression(const std::string& text) {
@@ -186,6 +231,8 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
     default:
       break;
   }
+  opts.face_begin = h.face_begin();
+  if (h.face_end() != 0) opts.face_end = h.face_end();
   opts.pool = &pool;
   opts.cancel = &cancel;
   opts.progress = [&sink](IsolinePhase phase, size_t done, size_t total) {
@@ -219,14 +266,8 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
   s->set_seconds_total(st.seconds.total);
   s->set_field_description(info.field_description);
 
-  if (h.outputs().polylines())
-    wire::for_each_polyline_chunk(result.polylines, [&](v1::PolylineChunk&& c) {
-      check_cancel(cancel);
-      v1::JobOutput out;
-      *out.mutable_polylines() = std::move(c);
-      send(std::move(out));
-    });
-
+  // Everything is computed before anything streams, so that the outputs
+  // come in the documented order (progress before results).
   const bool picture = h.outputs().picture();
   CutResult cut;
   if (h.outputs().cut()) {
@@ -238,20 +279,8 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
     s->set_seconds_cut(cut.stats.seconds);
     for (double c : cut.sorted_isovalues) s->add_sorted_isovalues(c);
     s->set_bands(cut.bands.size());
-    for (size_t b = 0; b < cut.bands.size(); ++b) {
-      wire::for_each_band_chunk(static_cast<uint32_t>(b), cut.bands[b], cut.band_original_vertex[b],
-                                [&](v1::CutMeshChunk&& c) {
-                                  check_cancel(cancel);
-                                  v1::JobOutput out;
-                                  *out.mutable_cut_mesh() = std::move(c);
-                                  send(std::move(out));
-                                });
-      // Sent bands are not needed again unless drawn.
-      if (!picture) cut.bands[b] = TriangleMesh();
-      cut.band_original_vertex[b] = {};
-    }
   }
-
+  std::string png;
   if (picture) {
     check_cancel(cancel);
     sink.progress("picture", 0, 1);
@@ -260,18 +289,55 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
       for (const TriangleMesh& b : cut.bands) scene.bands.push_back(&b);
     else
       scene.mesh = &mesh;
-    scene.polylines = result.polylines;
-    const std::string png = render_to_bytes(scene, render_options(h.outputs().picture_options()));
-    sink.progress("picture", 1, 1);
-    for (size_t begin = 0; begin < png.size() || begin == 0; begin += kPicturePart) {
-      v1::JobOutput out;
-      v1::Picture* p = out.mutable_picture();
-      const size_t end = std::min(png.size(), begin + kPicturePart);
-      p->set_png(png.substr(begin, end - begin));
-      p->set_last(end == png.size());
-      send(std::move(out));
-      if (png.empty()) break;
+    scene.polylines = std::move(result.polylines);  // lent, not copied
+    try {
+      png = render_to_bytes(scene, render_options(h.outputs().picture_options()));
+    } catch (...) {
+      result.polylines = std::move(scene.polylines);
+      throw;
     }
+    result.polylines = std::move(scene.polylines);
+    sink.progress("picture", 1, 1);
+  }
+  field.reset();
+  if (!h.outputs().cut() && !picture) mesh_ptr.reset();  // the mesh is not needed any more
+
+  if (h.outputs().polylines())
+    wire::for_each_polyline_chunk(result.polylines, [&](v1::PolylineChunk&& c) {
+      check_cancel(cancel);
+      v1::JobOutput out;
+      *out.mutable_polylines() = std::move(c);
+      send(std::move(out));
+    });
+  if (h.outputs().pieces())
+    for_each_piece_chunk(result, [&](v1::PieceChunk&& c) {
+      check_cancel(cancel);
+      v1::JobOutput out;
+      *out.mutable_pieces() = std::move(c);
+      send(std::move(out));
+    });
+  result = IsolineResult();
+  mesh_ptr.reset();
+
+  for (size_t b = 0; b < cut.bands.size(); ++b) {
+    wire::for_each_band_chunk(static_cast<uint32_t>(b), cut.bands[b], cut.band_original_vertex[b],
+                              [&](v1::CutMeshChunk&& c) {
+                                check_cancel(cancel);
+                                v1::JobOutput out;
+                                *out.mutable_cut_mesh() = std::move(c);
+                                send(std::move(out));
+                              });
+    cut.bands[b] = TriangleMesh();  // sent: free it
+    cut.band_original_vertex[b] = {};
+  }
+
+  for (size_t begin = 0; picture && begin < std::max<size_t>(png.size(), 1); begin += kPicturePart) {
+    v1::JobOutput out;
+    v1::Picture* p = out.mutable_picture();
+    const size_t end = std::min(png.size(), begin + kPicturePart);
+    p->set_png(png.substr(begin, end - begin));
+    p->set_last(end == png.size());
+    send(std::move(out));
   }
 
   check_cancel(cancel);

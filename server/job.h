@@ -56,8 +56,10 @@ struct JobFigures {
 std::unique_ptr<Field> make_expression(const std::string& text);
 
 /// Runs the job: validates and takes the mesh, builds the field, sends
-/// JobAccepted, extracts, streams polylines, cuts and streams the bands if
-/// asked, renders the picture if asked, and sends the JobSummary.
+/// JobAccepted, extracts (with Progress), cuts and draws if asked, then
+/// streams polylines, pieces (shards), bands and the picture as asked, and
+/// the JobSummary last. Each sent array is freed once it is out. Header
+/// face_begin/face_end select a shard (IsolineOptions::face_begin/end).
 /// `computing` counts job drivers doing compute (not waiting on the sink),
 /// for the busy-workers metric. Throws InvalidInput for bad input, Cancelled
 /// when `cancel` becomes true, and whatever core throws.

@@ -130,7 +130,10 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
   void OnWriteDone(bool ok) override { state_->on_write_done(ok); }
 
   void OnCancel() override {
-    state_->on_cancel(ctx_->deadline() <= std::chrono::system_clock::now());
+    // A client's own deadline resets the stream at about the moment the
+    // server's copy (which starts a transit later) expires: count that as
+    // the deadline too.
+    state_->on_cancel(ctx_->deadline() <= std::chrono::system_clock::now() + std::chrono::milliseconds(250));
   }
 
   void OnDone() override { delete this; }

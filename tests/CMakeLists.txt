@@ -22,6 +22,11 @@ if(ISOSLICE_BUILD_TESTS)
   isoslice_test(cut_mesh_test isoslice_core)
   isoslice_test(shards_test isoslice_fields)
   isoslice_test(render_test isoslice_render)
+  if(TARGET isoslice-server)
+    # Starts the real build/bin/isoslice-server (ISOSLICE_BIN_DIR).
+    isoslice_test(server_test isoslice_wire isoslice_proto isoslice_fields isoslice_core PkgConfig::HTTPLIB)
+    add_dependencies(server_test isoslice-server)
+  endif()
   # One test per field kind: tests/fields_<kind>_test.cpp.
   file(GLOB field_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fields_*_test.cpp)
   foreach(test_source ${field_tests})
@@ -36,6 +41,11 @@ if(ISOSLICE_BUILD_TESTS)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh)
     add_test(NAME cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh
              ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${CMAKE_CURRENT_SOURCE_DIR}/data)
+  endif()
+  # The client library; its tests against real servers skip if none is built.
+  isoslice_test(client_test isoslice_client isoslice_core)
+  if(TARGET isoslice-server)
+    add_dependencies(client_test isoslice-server)
   endif()
   if(TARGET isoslice-server AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/remote_cli_test.sh)
     # The CLI's --server mode against real isoslice-server processes.
