@@ -26,3 +26,6 @@ add_executable(isoslice cli/main.cpp)
 target_link_libraries(isoslice PRIVATE isoslice_client isoslice_render isoslice_fields isoslice_core
                       isoslice_warnings)
 target_compile_definitions(isoslice PRIVATE ISOSLICE_VERSION="${PROJECT_VERSION}")
+
+# isoslice-load, the load tester.
+add_subdirectory(load)
