@@ -51,9 +51,17 @@ EdgeTable build_edge_table(const TriangleMesh& mesh) {
       entries[fill[std::min(a, b)]++] = {std::max(a, b), static_cast<uint32_t>(3 * f + k)};
     }
   }
+  // Sort every bucket and count the unique edges first, so the edge list is
+  // allocated once at its size (growth by doubling would hold up to twice it).
+  size_t unique = 0;
   for (size_t v = 0; v < nv; ++v) {
     auto begin = entries.begin() + bucket_start[v], end = entries.begin() + bucket_start[v + 1];
     std::sort(begin, end);
+    for (auto it = begin; it != end; ++it) unique += it == begin || it->first != (it - 1)->first;
+  }
+  t.edges.reserve(unique);
+  for (size_t v = 0; v < nv; ++v) {
+    auto begin = entries.begin() + bucket_start[v], end = entries.begin() + bucket_start[v + 1];
     for (auto it = begin; it != end; ++it) {
       if (it == begin || it->first != (it - 1)->first) {
         t.edges.push_back({static_cast<uint32_t>(v), it->first});
@@ -61,6 +69,10 @@ EdgeTable build_edge_table(const TriangleMesh& mesh) {
       t.face_edges[it->second] = static_cast<uint32_t>(t.edges.size() - 1);
     }
   }
+  // The buckets are done with: free them before the next large arrays.
+  std::vector<std::pair<uint32_t, uint32_t>>().swap(entries);
+  std::vector<uint32_t>().swap(bucket_start);
+  std::vector<uint32_t>().swap(fill);
   // Faces per edge (CSR), in increasing face order.
   const size_t ne = t.edges.size();
   t.edge_face_offsets.assign(ne + 1, 0);

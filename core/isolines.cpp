@@ -348,7 +348,10 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
       p);
 
   // Pass 1.
-  std::vector<double> lo(ne), hi(ne);
+  // hit[e]: the range of f along edge e holds an isovalue. A face's edges
+  // share corners, so their ranges overlap and the face's range holds an
+  // isovalue exactly when one of its edges' does: one byte per edge suffices.
+  std::vector<uint8_t> hit(ne, 0);
   edge_nan.assign(ne, 0);
   const size_t edges_per_chunk = std::max<size_t>(1, kEvalBatch / std::max(1, n));
   p.grain = edges_per_chunk;
@@ -398,7 +401,6 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
           size_t bad = 0;
           for (size_t ed = b; ed < e; ++ed) {
             if (!ex.edge_ok(ed)) {  // outside the shard: never active
-              lo[ed] = INFINITY, hi[ed] = -INFINITY;
               continue;
             }
             const Edge& edg = ex.et.edges[ed];
@@ -429,7 +431,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
               }
               fa = fb, da = db;
             }
-            lo[ed] = l, hi[ed] = u;
+            hit[ed] = contains_isovalue(l, u);
             edge_nan[ed] = nan_edge;
           }
           nan_count += bad;
@@ -438,13 +440,11 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
   } else {
     for (size_t ed = 0; ed < ne; ++ed) {
       const Edge& edg = ex.et.edges[ed];
-      if (!ex.edge_ok(ed)) {
-        lo[ed] = INFINITY, hi[ed] = -INFINITY;
-        continue;
-      }
-      lo[ed] = std::min(ex.value[edg.v0], ex.value[edg.v1]);
-      hi[ed] = std::max(ex.value[edg.v0], ex.value[edg.v1]);
-      edge_nan[ed] = !std::isfinite(lo[ed]) || !std::isfinite(hi[ed]);
+      if (!ex.edge_ok(ed)) continue;
+      const double l = std::min(ex.value[edg.v0], ex.value[edg.v1]);
+      const double u = std::max(ex.value[edg.v0], ex.value[edg.v1]);
+      edge_nan[ed] = !std::isfinite(l) || !std::isfinite(u);
+      hit[ed] = contains_isovalue(l, u);
     }
   }
   for (size_t ed = 0; ed < ne; ++ed) {
@@ -462,14 +462,12 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
   } else {
     for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
       if (ex.et.degenerate[f]) continue;
-      double l = INFINITY, u = -INFINITY;
-      bool bad = false;
+      bool any = false;
       for (int k = 0; k < 3; ++k) {
         uint32_t e = ex.et.face_edges[3 * f + k];
-        l = std::min(l, lo[e]), u = std::max(u, hi[e]);
-        bad |= edge_nan[e];
+        any |= edge_nan[e] || hit[e];
       }
-      if (bad || contains_isovalue(l, u))
+      if (any)
         for (int k = 0; k < 3; ++k) active[ex.et.face_edges[3 * f + k]] = 1;
     }
   }
