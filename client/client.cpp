@@ -9,7 +9,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <condition_variable>
 #include <fstream>
 #include <future>
 #include <mutex>
@@ -288,7 +287,6 @@ Client::Client(ClientOptions opts) : opts_(std::move(opts)), impl_(std::make_uni
   // Reconnect soon after a refused connection, so that retries within a
   // few seconds see a restarted replica (gRPC's default starts at 1 s).
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
-  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 5000);
   // Our own retries (below) replace gRPC's transparent ones, which are
   // limited to what fits its retry buffer and would hide attempts from us.
@@ -306,8 +304,8 @@ namespace {
 // Deadline, metadata and retries shared by every call.
 class CallPolicy {
  public:
-  CallPolicy(const ClientOptions& opts, std::string request_id = {})
-      : opts_(opts), request_id_(std::move(request_id)), start_(Clock::now()) {
+  CallPolicy(const ClientOptions& opts, grpc::Channel& channel, std::string request_id = {})
+      : opts_(opts), channel_(channel), request_id_(std::move(request_id)), start_(Clock::now()) {
     if (opts.deadline_seconds > 0)
       deadline_ = start_ + std::chrono::duration_cast<Clock::duration>(
                                std::chrono::duration<double>(opts.deadline_seconds));
@@ -328,13 +326,20 @@ class CallPolicy {
   /// was requested.
   bool retry(const absl::Status& status, int attempt, double unit, const std::stop_token& stop) const {
     if (status.code() != absl::StatusCode::kUnavailable || attempt >= opts_.max_attempts) return false;
-    auto delay = std::chrono::duration_cast<Clock::duration>(
-        std::chrono::duration<double>(retry_delay_seconds(opts_, attempt, unit)));
-    if (deadline_ && Clock::now() + delay >= *deadline_) return false;
-    std::mutex m;
-    std::condition_variable_any cv;
-    std::unique_lock<std::mutex> lock(m);
-    cv.wait_for(lock, stop, delay, [] { return false; });
+    const Clock::time_point until =
+        Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                           std::chrono::duration<double>(retry_delay_seconds(opts_, attempt, unit)));
+    if (deadline_ && until >= *deadline_) return false;
+    // Wait on the channel rather than sleep: with the sync API nothing else
+    // polls its sockets between calls, and a reconnection in progress would
+    // otherwise only be noticed by gRPC's 5-second backup poller.
+    while (!stop.stop_requested()) {
+      const Clock::time_point now = Clock::now();
+      if (now >= until) break;
+      const auto slice = std::min<Clock::duration>(until - now, std::chrono::milliseconds(50));
+      channel_.WaitForStateChange(channel_.GetState(/*try_to_connect=*/true),
+                                  std::chrono::system_clock::now() + slice);
+    }
     return !stop.stop_requested();
   }
 
@@ -342,6 +347,7 @@ class CallPolicy {
 
  private:
   const ClientOptions& opts_;
+  grpc::Channel& channel_;
   std::string request_id_;
   Clock::time_point start_;
   std::optional<Clock::time_point> deadline_;
@@ -404,7 +410,7 @@ absl::StatusOr<JobResult> Client::run(const JobRequest& job, const ProgressCallb
   h.set_mesh_name(job.mesh_name);
   const bool stream_mesh = job.mesh_id.empty();
 
-  CallPolicy policy(opts_, job.request_id);
+  CallPolicy policy(opts_, *impl_->channel, job.request_id);
   WireStats wire;
   for (int attempt = 1;; ++attempt) {
     wire.attempts = attempt;
@@ -533,7 +539,7 @@ absl::StatusOr<UploadResult> Client::upload_mesh(const TriangleMesh& mesh, std::
   v1::UploadInput head;
   *head.mutable_header()->mutable_mesh() = wire::mesh_info(mesh);
   head.mutable_header()->set_name(std::string(name));
-  CallPolicy policy(opts_);
+  CallPolicy policy(opts_, *impl_->channel);
   WireStats wire;
   for (int attempt = 1;; ++attempt) {
     wire.attempts = attempt;
@@ -571,7 +577,7 @@ absl::StatusOr<UploadResult> Client::upload_mesh(const TriangleMesh& mesh, std::
 
 absl::StatusOr<FunctionList> Client::list_functions() {
   if (!status_.ok()) return status_;
-  CallPolicy policy(opts_);
+  CallPolicy policy(opts_, *impl_->channel);
   for (int attempt = 1;; ++attempt) {
     grpc::ClientContext ctx;
     policy.prepare(ctx);
@@ -596,7 +602,7 @@ absl::StatusOr<FunctionList> Client::list_functions() {
 
 absl::StatusOr<bool> Client::health(std::string_view service) {
   if (!status_.ok()) return status_;
-  CallPolicy policy(opts_);
+  CallPolicy policy(opts_, *impl_->channel);
   const std::string request = encode_health_request(service);
   for (int attempt = 1;; ++attempt) {
     grpc::ClientContext ctx;

@@ -54,6 +54,8 @@
 
 namespace isoslice {
 
+// Members without a default carry `{}` so that designated initializers
+// ({.target = ...}) stay quiet under GCC's -Wmissing-field-initializers.
 struct ClientOptions {
   /// Where the servers are; see the file comment. Default: the server's
   /// default listen address.
@@ -63,13 +65,13 @@ struct ClientOptions {
 
   /// TLS. Off unless `tls` is set or a CA or client certificate is given.
   bool tls = false;
-  std::string tls_root_ca_file;      ///< PEM roots to verify the server; empty = system roots.
-  std::string tls_cert_file;         ///< PEM client certificate chain (mutual TLS), or empty.
-  std::string tls_key_file;          ///< PEM private key of tls_cert_file.
-  std::string tls_server_name;       ///< Name to verify instead of the target's host (tests).
+  std::string tls_root_ca_file{};      ///< PEM roots to verify the server; empty = system roots.
+  std::string tls_cert_file{};         ///< PEM client certificate chain (mutual TLS), or empty.
+  std::string tls_key_file{};          ///< PEM private key of tls_cert_file.
+  std::string tls_server_name{};       ///< Name to verify instead of the target's host (tests).
 
   /// Bearer token, sent as "authorization: Bearer TOKEN". Empty = none.
-  std::string token;
+  std::string token{};
 
   /// Per-call deadline covering all attempts, seconds (0 = none).
   double deadline_seconds = 0;
@@ -110,24 +112,24 @@ struct PictureRequest {
 /// uploaded before with upload_mesh) names the mesh; mesh_id wins if both.
 struct JobRequest {
   const TriangleMesh* mesh = nullptr;  ///< Must outlive the call.
-  std::string mesh_id;
-  std::string mesh_name;  ///< Label: the stats' "mesh" and the server's logs.
+  std::string mesh_id{};
+  std::string mesh_name{};  ///< Label: the stats' "mesh" and the server's logs.
   /// The field, with the in-memory data of its kind set (vertex_values,
   /// grid, reference_mesh, points, geodesic_sources); `path` (or `sources`)
   /// only names it, as in the stats' field_description.
-  FieldSpec field;
-  std::vector<double> isovalues;  ///< Finite, at least one.
+  FieldSpec field{};
+  std::vector<double> isovalues{};  ///< Finite, at least one.
   IsolineMethod method = IsolineMethod::power;
-  std::optional<int> samples;           ///< power: Steiner points per edge (server default 10).
-  std::optional<int> plm_subdivisions;  ///< plm: K (server default 1).
+  std::optional<int> samples{};           ///< power: Steiner points per edge (server default 10).
+  std::optional<int> plm_subdivisions{};  ///< plm: K (server default 1).
   double tolerance = 0;                 ///< Model units; 0 = off.
   HiddenSearch hidden_search = HiddenSearch::automatic;
   bool normalize = false;  ///< Map the mesh into [-1,1]^3 first (server side).
   bool want_polylines = true;
   bool want_cut = false;      ///< The mesh cut into bands between isovalues.
   bool want_picture = false;  ///< A PNG drawn by the server.
-  PictureRequest picture;
-  std::string request_id;  ///< Sent as x-request-id; empty = the server makes one.
+  PictureRequest picture{};
+  std::string request_id{};  ///< Sent as x-request-id; empty = the server makes one.
 };
 
 /// Traffic of one logical call, all attempts included. Bytes are the
@@ -143,56 +145,56 @@ struct WireStats {
 };
 
 struct JobResult {
-  std::vector<double> isovalues;   ///< As requested; Polyline::iso indexes them.
-  std::vector<Polyline> polylines; ///< In the server's deterministic order (if wanted).
+  std::vector<double> isovalues{};   ///< As requested; Polyline::iso indexes them.
+  std::vector<Polyline> polylines{}; ///< In the server's deterministic order (if wanted).
   /// The cut (if wanted): bands[b] between sorted_isovalues[b-1] and [b];
   /// band_original_vertex[b][v] the input vertex of band vertex v, or
   /// kNoFace for a vertex the cut created.
-  std::vector<TriangleMesh> bands;
-  std::vector<std::vector<uint32_t>> band_original_vertex;
-  std::vector<double> sorted_isovalues;
-  std::string png;         ///< The picture's PNG bytes (if wanted).
-  std::string stats_json;  ///< Exactly what `isoslice extract --stats` writes.
-  std::string cut_json;    ///< Exactly what `isoslice slice` writes to cut.json (if cut).
-  std::string request_id;
-  std::string mesh_id;            ///< Content hash of the job's mesh.
-  std::string field_description;  ///< How the server understood the field.
+  std::vector<TriangleMesh> bands{};
+  std::vector<std::vector<uint32_t>> band_original_vertex{};
+  std::vector<double> sorted_isovalues{};
+  std::string png{};         ///< The picture's PNG bytes (if wanted).
+  std::string stats_json{};  ///< Exactly what `isoslice extract --stats` writes.
+  std::string cut_json{};    ///< Exactly what `isoslice slice` writes to cut.json (if cut).
+  std::string request_id{};
+  std::string mesh_id{};            ///< Content hash of the job's mesh.
+  std::string field_description{};  ///< How the server understood the field.
   uint64_t num_faces = 0, num_vertices = 0;
   uint64_t num_polylines = 0, closed_polylines = 0, points = 0, crossed_faces = 0;
   double e_avg = 0, e_max = 0;
   double seconds_extraction = 0, seconds_cut = 0;  ///< Server compute time.
-  WireStats wire;
+  WireStats wire{};
 };
 
 /// What upload_mesh stored.
 struct UploadResult {
-  std::string mesh_id;          ///< Use as JobRequest::mesh_id.
+  std::string mesh_id{};          ///< Use as JobRequest::mesh_id.
   uint64_t bytes = 0;           ///< Memory the cached mesh takes on the server.
   bool already_cached = false;  ///< The server had this content already.
-  WireStats wire;
+  WireStats wire{};
 };
 
 /// A built-in function of the server (as core's BuiltinFunction).
 struct RemoteFunction {
-  std::string name, expression, description;
+  std::string name{}, expression{}, description{};
   bool smooth = true;
 };
 
 /// A field kind the server accepts, with its parameters.
 struct RemoteFieldKind {
   struct Parameter {
-    std::string name, type, description;
+    std::string name{}, type{}, description{};
   };
-  std::string name;     ///< "expression", "vertex-values", "grid", "sdf", "udf", "geodesic".
-  std::string message;  ///< The FieldDescription member that selects it.
-  std::string description;
-  std::vector<Parameter> parameters;
-  std::vector<std::string> data_arrays;
+  std::string name{};     ///< "expression", "vertex-values", "grid", "sdf", "udf", "geodesic".
+  std::string message{};  ///< The FieldDescription member that selects it.
+  std::string description{};
+  std::vector<Parameter> parameters{};
+  std::vector<std::string> data_arrays{};
 };
 
 struct FunctionList {
-  std::vector<RemoteFunction> functions;
-  std::vector<RemoteFieldKind> field_kinds;
+  std::vector<RemoteFunction> functions{};
+  std::vector<RemoteFieldKind> field_kinds{};
 };
 
 /// The gRPC target string that ClientOptions::target stands for: an

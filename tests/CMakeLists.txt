@@ -42,6 +42,11 @@ if(ISOSLICE_BUILD_TESTS)
     add_test(NAME cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh
              ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${CMAKE_CURRENT_SOURCE_DIR}/data)
   endif()
+  # The client library; its tests against real servers skip if none is built.
+  isoslice_test(client_test isoslice_client isoslice_core)
+  if(TARGET isoslice-server)
+    add_dependencies(client_test isoslice-server)
+  endif()
   if(TARGET isoslice-server AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/remote_cli_test.sh)
     # The CLI's --server mode against real isoslice-server processes.
     add_test(NAME remote_cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/remote_cli_test.sh
