@@ -53,6 +53,11 @@ if(ISOSLICE_BUILD_TESTS)
              ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${CMAKE_CURRENT_SOURCE_DIR}/data)
     set_tests_properties(remote_cli_test PROPERTIES TIMEOUT 600)
   endif()
+  if(TARGET isoslice-load AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/load_test.sh)
+    # isoslice-load against real servers; exit 77 (skipped) if no server is built.
+    add_test(NAME load_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/load_test.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
+    set_tests_properties(load_test PROPERTIES TIMEOUT 180 SKIP_RETURN_CODE 77)
+  endif()
 endif()
 
 if(ISOSLICE_BUILD_BENCH AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)

@@ -204,7 +204,7 @@ TriangleMesh make_load_mesh(const std::string& spec) {
     const std::string kind = spec.substr(0, colon);
     const std::string_view arg = std::string_view(spec).substr(colon + 1);
     const std::string what = "mesh " + spec;
-    if (kind == "icosphere") return make_icosphere(static_cast<int>(parse_int(arg, what, 0, 10)));
+    if (kind == "icosphere") return make_icosphere(static_cast<int>(parse_int(arg, what, 0, 9)));
     if (kind == "torus") {
       auto [nu, nv] = parse_pair(arg, what, 100'000);
       if (uint64_t(nu) * uint64_t(nv) > 50'000'000) throw UsageError(what + ": too many faces");

@@ -265,6 +265,7 @@ void write_latency_plot(const std::string& path, const std::string& title, const
                       " ms,  " +
                       fmt(s.jobs_per_second < 10 ? "%.2f" : "%.1f", s.jobs_per_second) + " jobs/s";
       if (s.shed) r += ",  " + std::to_string(s.shed) + " shed";
+      if (s.dropped) r += ",  " + std::to_string(s.dropped) + " dropped";
       if (s.errors > s.shed) r += ",  " + std::to_string(s.errors - s.shed) + " errors";
       if (!s.latency.count) r = s.label + ":  no successful job";
       rows.push_back(r);
@@ -295,7 +296,7 @@ void write_latency_plot(const std::string& path, const std::string& title, const
   Axis xt;
   xt.lo = 0;
   const double span = std::max(1e-3, t_hi - t0);
-  const double tstep = Axis::nice_step(span / 6);
+  const double tstep = Axis::nice_step(span / 8);
   xt.hi = std::ceil(span / tstep) * tstep;
   xt.p0 = right.x0;
   xt.p1 = right.x1;

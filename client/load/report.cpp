@@ -242,7 +242,8 @@ void print_report(std::ostream& out, const RunInfo& info, const std::vector<Leve
       if (s.retried) out << "  " << s.label << "  " << s.retried << " jobs succeeded after a retry\n";
       if (s.cancelled_at_end)
         out << "  " << s.label << "  " << s.cancelled_at_end
-            << " jobs still running after --grace were cancelled (not counted)\n";
+            << " jobs in flight at the end were cancelled (" << (s.interrupted ? "interrupt" : "--grace")
+            << "); not counted\n";
     }
   }
   bool per_entry = false;
