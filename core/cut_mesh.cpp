@@ -170,6 +170,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
   regions.reserve(nf);
 
   for (size_t f = 0; f < nf; ++f) {
+    if (opts.cancel && (f & 1023) == 0 && opts.cancel->load(std::memory_order_relaxed)) throw Cancelled();
     const uint32_t cv[3] = {mesh.corner(f, 0), mesh.corner(f, 1), mesh.corner(f, 2)};
     const Vec3 p[3] = {mesh.vertex(cv[0]), mesh.vertex(cv[1]), mesh.vertex(cv[2])};
     // Crossings on each local edge k (corner k -> k+1), sorted along it.

@@ -37,6 +37,7 @@
 // seen; stats.failed_faces) are dropped and counted in skipped_faces.
 #pragma once
 
+#include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
@@ -63,6 +64,8 @@ struct CutOptions {
                                    ///< split face's triangulation.
   int refine_passes = 3;           ///< Rounds of that refinement (each inserts the
                                    ///< circumcentres of all thin triangles at once).
+  const std::atomic<bool>* cancel = nullptr;  ///< If set and becomes true: throws Cancelled
+                                              ///< (checked every 1024 faces).
 };
 
 struct CutResult {
@@ -101,7 +104,7 @@ struct CutResult {
 /// extract_isolines on this mesh) into one mesh per band. `field` is the
 /// field the isolines were extracted from; it decides the band of uncrossed
 /// faces and checks the others. Throws InvalidInput for an invalid mesh or
-/// isolines that do not fit it.
+/// isolines that do not fit it; Cancelled if opts.cancel becomes true.
 CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, const Field& field,
                    const CutOptions& opts = {});
 

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <map>
 #include <set>
@@ -404,6 +405,18 @@ TEST(CutMesh, IsolinesOfAnotherMeshAreRejected) {
   auto field = make_expression_field("x + 0.1*y");
   IsolineResult r = extract_isolines(big, *field, std::vector<double>{0.05});
   EXPECT_THROW(cut_mesh(small, r, *field), InvalidInput);
+}
+
+TEST(CutMesh, CancelFlagStopsTheCut) {
+  TriangleMesh sphere = make_icosphere(4);
+  auto field = make_expression_field("z");
+  IsolineResult r = extract_isolines(sphere, *field, std::vector<double>{0.1});
+  std::atomic<bool> cancel{true};
+  CutOptions opts;
+  opts.cancel = &cancel;
+  EXPECT_THROW(cut_mesh(sphere, r, *field, opts), Cancelled);
+  cancel = false;
+  EXPECT_EQ(cut_mesh(sphere, r, *field, opts).bands.size(), 2u);
 }
 
 }  // namespace
