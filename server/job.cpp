@@ -273,7 +273,9 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
   if (h.outputs().cut()) {
     check_cancel(cancel);
     sink.progress("cut", 0, 1);
-    cut = cut_mesh(mesh, result, *field);
+    CutOptions cut_opts;  // the CLI's defaults
+    cut_opts.cancel = &cancel;
+    cut = cut_mesh(mesh, result, *field, cut_opts);
     sink.progress("cut", 1, 1);
     s->set_cut_json(cut_stats_json(cut, st.seconds.total));
     s->set_seconds_cut(cut.stats.seconds);

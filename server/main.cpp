@@ -54,7 +54,7 @@ ABSL_FLAG(uint64_t, max_sample_points, 64'000'000,
           "Field samples per job, estimated as vertices + 3 x faces x samples (+ PLM's interior nodes)");
 ABSL_FLAG(uint64_t, max_picture_pixels, 64'000'000, "Pixels of a requested picture");
 ABSL_FLAG(uint32_t, max_message_bytes, 8u << 20,
-          "Largest message received; clients send chunks of ~1 MiB and messages of at most 4 MiB");
+          "Largest message received (>= 4 MiB); clients send chunks of ~1 MiB, messages of at most 4 MiB");
 ABSL_FLAG(uint64_t, mesh_cache_bytes, uint64_t{1} << 30, "Memory for meshes stored by UploadMesh (LRU)");
 ABSL_FLAG(uint32_t, drain_seconds, 20, "On SIGTERM, how long in-flight jobs may still run");
 ABSL_FLAG(uint32_t, max_connection_age_seconds, 0,
@@ -151,8 +151,8 @@ int run() {
   if (cert.empty() != key.empty()) throw std::invalid_argument("--tls_cert and --tls_key go together");
   if (!client_ca.empty() && cert.empty()) throw std::invalid_argument("--tls_client_ca needs --tls_cert and --tls_key");
   if (absl::GetFlag(FLAGS_max_concurrent_jobs) == 0) throw std::invalid_argument("--max_concurrent_jobs must be >= 1");
-  if (absl::GetFlag(FLAGS_max_message_bytes) < (1u << 20))
-    throw std::invalid_argument("--max_message_bytes must be at least 1 MiB (the chunk size)");
+  if (absl::GetFlag(FLAGS_max_message_bytes) < (4u << 20))
+    throw std::invalid_argument("--max_message_bytes must be at least 4 MiB (what isoslice.proto promises)");
 
   std::shared_ptr<grpc::ServerCredentials> creds;
   if (cert.empty()) {
@@ -190,6 +190,11 @@ int run() {
   builder.AddListeningPort(listen, creds, &grpc_port);
   builder.RegisterService(&service);
   builder.SetMaxReceiveMessageSize(static_cast<int>(absl::GetFlag(FLAGS_max_message_bytes)));
+  // Pings on connections with calls notice clients that vanished without a
+  // reset, so their jobs are cancelled; clients may ping every 10 s.
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 60'000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20'000);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10'000);
   if (const uint32_t age = absl::GetFlag(FLAGS_max_connection_age_seconds); age > 0) {
     builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS, static_cast<int>(std::min<uint64_t>(age * 1000ull, INT32_MAX)));
     builder.AddChannelArgument(

@@ -1,5 +1,6 @@
 #include "server/service.h"
 
+#include <malloc.h>
 #include <spdlog/spdlog.h>
 
 #include <chrono>
@@ -222,7 +223,8 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
       req->cached_mesh.reset();
       req->mesh.reset();
       req->data.reset();
-      svc.running_jobs().fetch_sub(1);
+      // Give the job's freed memory back to the system when the server is idle.
+      if (svc.running_jobs().fetch_sub(1) == 1) malloc_trim(0);
     });
   }
 

@@ -1,4 +1,5 @@
-// End-to-end tests of isoslice-server: each test starts the real binary on
+// End-to-end tests of isoslice-server (suite "server", so that `ctest -R
+// server` selects them): each test starts the real binary on
 // ephemeral 127.0.0.1 ports (--port_file), talks to it with the generated
 // sync stub, and compares against core called directly in the test.
 //
@@ -344,7 +345,7 @@ void expect_same_polylines(const std::vector<Polyline>& got, const std::vector<P
 
 // ---- Results identical to core --------------------------------------------------------
 
-TEST(Server, ExtractGivesCorePolylinesBitForBit) {
+TEST(server, ExtractGivesCorePolylinesBitForBit) {
   ServerProcess server;
   const TriangleMesh mesh = make_torus(1.0, 0.4, 48, 24);
   const std::string expr = "x + 0.5*y*y + z";
@@ -386,7 +387,7 @@ TEST(Server, ExtractGivesCorePolylinesBitForBit) {
   EXPECT_EQ(r.summary.field_description(), field->description());
 }
 
-TEST(Server, OptionsMapLikeTheCli) {
+TEST(server, OptionsMapLikeTheCli) {
   ServerProcess server;
   const TriangleMesh mesh = make_icosphere(3);
   const std::string expr = "x*y + 0.3*z";
@@ -425,7 +426,7 @@ TEST(Server, OptionsMapLikeTheCli) {
   }
 }
 
-TEST(Server, VertexValuesFieldMatchesCore) {
+TEST(server, VertexValuesFieldMatchesCore) {
   ServerProcess server;
   const TriangleMesh mesh = make_icosphere(3);
   FieldSpec spec;
@@ -447,7 +448,7 @@ TEST(Server, VertexValuesFieldMatchesCore) {
   EXPECT_NE(r.summary.stats_json().find("\"field\": \"z.txt\""), std::string::npos) << r.summary.stats_json();
 }
 
-TEST(Server, SliceGivesCoreBands) {
+TEST(server, SliceGivesCoreBands) {
   ServerProcess server;
   const TriangleMesh mesh = make_icosphere(3);
   const std::string expr = "z + 0.3*x";
@@ -477,7 +478,7 @@ TEST(Server, SliceGivesCoreBands) {
   expect_same_polylines(r.polylines, local.polylines);
 }
 
-TEST(Server, OutputsComeInTheDocumentedOrder) {
+TEST(server, OutputsComeInTheDocumentedOrder) {
   ServerProcess server;
   const TriangleMesh mesh = make_icosphere(4);
   v1::JobHeader h = expression_header(mesh, "sin(3*x) + z", {-0.5, 0, 0.5});
@@ -509,7 +510,7 @@ TEST(Server, OutputsComeInTheDocumentedOrder) {
   EXPECT_EQ(r.png.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8));
 }
 
-TEST(Server, ProgressArrivesBeforeTheSummaryWhileTheJobRuns) {
+TEST(server, ProgressArrivesBeforeTheSummaryWhileTheJobRuns) {
   ServerProcess server;
   const TriangleMesh mesh = make_icosphere(5);
   std::vector<double> isos;
@@ -540,7 +541,7 @@ TEST(Server, ProgressArrivesBeforeTheSummaryWhileTheJobRuns) {
   }
 }
 
-TEST(Server, ShardsMergeIntoTheUnshardedResult) {
+TEST(server, ShardsMergeIntoTheUnshardedResult) {
   ServerProcess server;
   const TriangleMesh mesh = make_torus(1.0, 0.35, 40, 20);
   const std::string expr = "x*x - y + 0.4*z";
@@ -605,7 +606,7 @@ grpc::Status upload(v1::Isoslice::Stub& stub, const TriangleMesh& mesh, v1::Uplo
   return writer->Finish();
 }
 
-TEST(Server, UploadedMeshIsReusedById) {
+TEST(server, UploadedMeshIsReusedById) {
   ServerProcess server;
   auto stub = server.stub();
   const TriangleMesh mesh = make_torus(1.0, 0.3, 36, 18);
@@ -647,7 +648,7 @@ TEST(Server, UploadedMeshIsReusedById) {
   expect_same_polylines(b2.polylines, a.polylines);
 }
 
-TEST(Server, MeshCacheEvictsLeastRecentlyUsed) {
+TEST(server, MeshCacheEvictsLeastRecentlyUsed) {
   const TriangleMesh m1 = make_icosphere(2), m2 = make_icosphere(2, 2.0), m3 = make_icosphere(2, 3.0);
   const size_t bytes = wire::mesh_bytes(m1);
   ServerProcess server({"--mesh_cache_bytes=" + std::to_string(2 * bytes + bytes / 2)});
@@ -840,7 +841,7 @@ std::vector<BadCase> bad_cases() {
   return cases;
 }
 
-TEST(Server, BadInputGetsItsCodeAndTheServerKeepsServing) {
+TEST(server, BadInputGetsItsCodeAndTheServerKeepsServing) {
   ServerProcess server;
   auto stub = server.stub();
   for (const BadCase& c : bad_cases()) {
@@ -860,7 +861,7 @@ TEST(Server, BadInputGetsItsCodeAndTheServerKeepsServing) {
   EXPECT_GE(server.metric("isoslice_jobs_total{code=\"INVALID_ARGUMENT\"}"), 20);
 }
 
-TEST(Server, BadUploadsAreRefused) {
+TEST(server, BadUploadsAreRefused) {
   ServerProcess server;
   auto stub = server.stub();
   {
@@ -888,7 +889,7 @@ TEST(Server, BadUploadsAreRefused) {
 
 // ---- Caps and admission --------------------------------------------------------------------
 
-TEST(Server, RequestsOverTheCapsAreRefused) {
+TEST(server, RequestsOverTheCapsAreRefused) {
   ServerProcess server({"--max_faces=1000", "--max_vertices=600", "--max_isovalues=3", "--max_samples=20",
                         "--max_inflight_bytes=300000", "--max_picture_pixels=10000"});
   auto stub = server.stub();
@@ -921,6 +922,27 @@ TEST(Server, RequestsOverTheCapsAreRefused) {
   // Within the caps it works.
   JobReply ok = run_job(*stub, job_messages(expression_header(small, "z", {0.1, 0.2}), &small));
   EXPECT_TRUE(ok.status.ok()) << ok.status.error_message();
+}
+
+TEST(server, MessagesOverTheReceiveLimitAreRefused) {
+  ServerProcess server({"--max_message_bytes=4194304"});
+  // One chunk of 5 MB: over the limit, refused by gRPC before it is parsed.
+  v1::JobHeader h;
+  h.mutable_mesh()->set_num_vertices(250'000);
+  h.mutable_field()->mutable_expression()->set_expression("z");
+  h.add_isovalues(0.1);
+  std::vector<v1::JobInput> msgs(2);
+  *msgs[0].mutable_header() = h;
+  v1::MeshChunk* c = msgs[1].mutable_mesh();
+  c->set_array(v1::MeshChunk::POSITIONS);
+  c->mutable_values_f64()->Resize(625'000, 0.5);
+  JobReply r = run_job(*server.stub(), msgs, 60s);
+  EXPECT_EQ(r.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << r.status.error_message();
+  // Chunked as the wire helpers do, a mesh of that size passes.
+  const TriangleMesh mesh = make_icosphere(7);  // 163842 vertices
+  JobReply ok = run_job(*server.stub(), job_messages(expression_header(mesh, "z", {0.1}), &mesh), 120s);
+  EXPECT_TRUE(ok.status.ok()) << ok.status.error_message();
+  EXPECT_TRUE(server.wait_metric("isoslice_inflight_jobs", 0, 30s));
 }
 
 /// A Run call whose header (and optionally mesh) is sent but the stream is
@@ -961,7 +983,7 @@ class OpenJob {
   bool done_ = false;
 };
 
-TEST(Server, TooManyConcurrentJobsOrBytesAreRefused) {
+TEST(server, TooManyConcurrentJobsOrBytesAreRefused) {
   const TriangleMesh mesh = make_icosphere(2);  // 162 * 24 + 320 * 12 = 7728 bytes
   ServerProcess server({"--max_concurrent_jobs=1", "--max_inflight_bytes=12000"});
   auto stub = server.stub();
@@ -1008,7 +1030,7 @@ bool wait_for_progress(grpc::ClientReaderWriter<v1::JobInput, v1::JobOutput>& st
   return false;
 }
 
-TEST(Server, CancelStopsTheWorkPromptly) {
+TEST(server, CancelStopsTheWorkPromptly) {
   ServerProcess server;
   LongJob job;
   OpenJob run(*server.stub(), job.messages());
@@ -1027,7 +1049,7 @@ TEST(Server, CancelStopsTheWorkPromptly) {
   EXPECT_TRUE(run_job(*server.stub(), job_messages(expression_header(mesh, "z", {0.3}), &mesh)).status.ok());
 }
 
-TEST(Server, ShortDeadlineStopsTheWork) {
+TEST(server, ShortDeadlineStopsTheWork) {
   ServerProcess server;
   LongJob job;
   JobReply r = run_job(*server.stub(), job.messages(), 3s);
@@ -1048,7 +1070,7 @@ TEST(Server, ShortDeadlineStopsTheWork) {
 
 // ---- Shutdown -------------------------------------------------------------------------------
 
-TEST(Server, SigtermDrainsInFlightJobsThenExitsZero) {
+TEST(server, SigtermDrainsInFlightJobsThenExitsZero) {
   ServerProcess server({"--drain_seconds=120"});
   auto stub = server.stub();
   auto channel = server.channel();
@@ -1083,7 +1105,7 @@ TEST(Server, SigtermDrainsInFlightJobsThenExitsZero) {
   EXPECT_EQ(server.wait_exit(60s), 0) << server.log();
 }
 
-TEST(Server, SigtermCancelsJobsStillRunningAfterTheGracePeriod) {
+TEST(server, SigtermCancelsJobsStillRunningAfterTheGracePeriod) {
   ServerProcess server({"--drain_seconds=1"});
   LongJob job;
   OpenJob run(*server.stub(), job.messages());
@@ -1098,7 +1120,7 @@ TEST(Server, SigtermCancelsJobsStillRunningAfterTheGracePeriod) {
 
 // ---- Authentication and TLS ---------------------------------------------------------------
 
-TEST(Server, BearerTokenIsRequiredWhenConfigured) {
+TEST(server, BearerTokenIsRequiredWhenConfigured) {
   char tmpl[] = "/tmp/isoslice-token-XXXXXX";
   const int fd = mkstemp(tmpl);
   ASSERT_GE(fd, 0);
@@ -1140,7 +1162,7 @@ std::string read_text(const std::string& path) {
   return ss.str();
 }
 
-TEST(Server, MutualTlsAcceptsOnlyClientsWithACertificate) {
+TEST(server, MutualTlsAcceptsOnlyClientsWithACertificate) {
   if (std::system("command -v openssl > /dev/null 2>&1") != 0) GTEST_SKIP() << "no openssl command";
   char tmpl[] = "/tmp/isoslice-tls-XXXXXX";
   const std::string d = mkdtemp(tmpl);
@@ -1179,7 +1201,7 @@ TEST(Server, MutualTlsAcceptsOnlyClientsWithACertificate) {
 
 // ---- Functions, metrics, logs ----------------------------------------------------------------
 
-TEST(Server, ListFunctionsNamesTheBuiltinsAndFieldKinds) {
+TEST(server, ListFunctionsNamesTheBuiltinsAndFieldKinds) {
   ServerProcess server;
   grpc::ClientContext ctx;
   v1::ListFunctionsReply reply;
@@ -1203,7 +1225,7 @@ TEST(Server, ListFunctionsNamesTheBuiltinsAndFieldKinds) {
   EXPECT_EQ(kinds["expression"].data_arrays_size(), 0);
 }
 
-TEST(Server, MetricsAndLogsDescribeEachJob) {
+TEST(server, MetricsAndLogsDescribeEachJob) {
   ServerProcess server;
   const TriangleMesh mesh = make_icosphere(3);
   JobReply r = run_job(*server.stub(), job_messages(expression_header(mesh, "z", {0.3}), &mesh), 60s,
