@@ -320,27 +320,37 @@ void write_latency_plot(const std::string& path, const std::string& title, const
     cairo_set_dash(c.cr(), nullptr, 0, 0);
     c.color(level_color(li));
     c.text(levels[li].spec.label, bx + 4, right.y0 + 6, 12, 0, 1, true);
-    for (const Sample& s : levels[li].samples) {
+  }
+  // Failures first, light, so that a flood of shed jobs does not hide the
+  // successful ones drawn over them.
+  size_t failures = 0;
+  for (const LevelResult& l : levels)
+    for (const Sample& s : l.samples) failures += s.code != absl::StatusCode::kOk || s.mismatch;
+  const double cross = failures > 500 ? 2.0 : 3.0;
+  c.color(kError, failures > 500 ? 0.3 : 0.8);
+  for (const LevelResult& l : levels)
+    for (const Sample& s : l.samples) {
+      if (s.code == absl::StatusCode::kOk && !s.mismatch) continue;
       const double px = xt.t(s.start + s.latency - t0), py = y2.t(y2.clamp(s.latency * 1e3));
-      if (s.code != absl::StatusCode::kOk || s.mismatch) {
-        c.color(kError, 0.8);
-        c.line(px - 3, py - 3, px + 3, py + 3, 1.3);
-        c.line(px - 3, py + 3, px + 3, py - 3, 1.3);
-        continue;
-      }
+      c.line(px - cross, py - cross, px + cross, py + cross, 1.1);
+      c.line(px - cross, py + cross, px + cross, py - cross, 1.1);
+    }
+  for (size_t li = 0; li < levels.size(); ++li)
+    for (const Sample& s : levels[li].samples) {
+      if (s.code != absl::StatusCode::kOk || s.mismatch) continue;
+      const double px = xt.t(s.start + s.latency - t0), py = y2.t(y2.clamp(s.latency * 1e3));
       c.color(s.warmup ? kWarmup : level_color(li), 0.55);
       cairo_arc(c.cr(), px, py, radius, 0, 2 * M_PI);
       cairo_fill(c.cr());
     }
-  }
   cairo_restore(c.cr());
   // Key for the marks that are not levels.
   double kx = right.x1;
   auto key = [&](const std::string& label, bool cross, Rgb color) {
     const double w = c.text_width(label, 12);
     c.color(kInk);
-    c.text(label, kx - w, right.y0 - 18, 12, 0, 0.5);
-    const double mx = kx - w - 10, my = right.y0 - 18;
+    c.text(label, kx - w, H - 14, 12, 0, 0.5);
+    const double mx = kx - w - 10, my = H - 14.0;
     c.color(color);
     if (cross) {
       c.line(mx - 3, my - 3, mx + 3, my + 3, 1.3);

@@ -113,6 +113,8 @@ LevelSummary summarize(const LevelResult& level, const Workload& workload) {
   s.late = level.late;
   s.cancelled_at_end = level.cancelled_at_end;
   s.interrupted = level.interrupted;
+  const double wall = level.measure_end - level.origin;
+  if (wall > 0) s.client_cpu_cores = level.client_cpu_seconds / wall;
   const size_t n_entries = workload.entries().size();
   std::vector<std::vector<double>> entry_latency(n_entries);
   std::vector<uint64_t> entry_errors(n_entries, 0);
@@ -180,7 +182,9 @@ void print_report(std::ostream& out, const RunInfo& info, const std::vector<Leve
   if (o.duration_seconds > 0) out << fmt("%g", o.duration_seconds) << " s";
   if (o.duration_seconds > 0 && o.requests > 0) out << " or ";
   if (o.requests > 0) out << o.requests << " jobs";
-  out << " after " << fmt("%g", o.warmup_seconds) << " s warmup" << (o.verify ? ", results verified" : "") << "\n";
+  out << " after " << fmt("%g", o.warmup_seconds) << " s warmup" << (o.verify ? ", results verified" : "");
+  if (o.shed_backoff_ms > 0 && !open) out << ", " << fmt("%g", o.shed_backoff_ms) << " ms pause after a shed job";
+  out << "\n";
   out << "mix:\n";
   for (const PreparedEntry& p : info.workload->entries()) {
     out << "  " << p.entry.label() << "  (" << with_thousands(p.faces) << " faces, "
@@ -221,6 +225,9 @@ void print_report(std::ostream& out, const RunInfo& info, const std::vector<Leve
   }
   out << "latency in ms over successful jobs (run() call to return); ttfr = time to the first result "
          "message; MB/s = sent + received (10^6 bytes)\n";
+  out << "load generator CPU (cores):";
+  for (const LevelSummary& s : levels) out << "  " << s.label << " " << fmt("%.2f", s.client_cpu_cores);
+  out << "\n";
 
   bool any_errors = false;
   for (const LevelSummary& s : levels) any_errors = any_errors || !s.errors_by_code.empty();
@@ -309,6 +316,7 @@ std::string report_json(const RunInfo& info, const std::vector<LevelSummary>& le
     j << "      \"cancelled_at_end\": " << s.cancelled_at_end << ",\n";
     j << "      \"warmup_jobs\": " << s.warmup_jobs << ",\n";
     j << "      \"interrupted\": " << (s.interrupted ? "true" : "false") << ",\n";
+    j << "      \"client_cpu_cores\": " << json_number(s.client_cpu_cores) << ",\n";
     j << "      \"jobs_per_second\": " << json_number(s.jobs_per_second) << ",\n";
     j << "      \"faces_per_second\": " << json_number(s.faces_per_second) << ",\n";
     j << "      \"mb_sent_per_second\": " << json_number(s.mb_sent_per_second) << ",\n";

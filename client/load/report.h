@@ -57,6 +57,9 @@ struct LevelSummary {
   };
   std::vector<Entry> entries;
   bool interrupted = false;
+  /// The load generator's own CPU (user + system) per wall second of the
+  /// level, warmup included: on a shared machine, what it took from the server.
+  double client_cpu_cores = 0;
 };
 
 LevelSummary summarize(const LevelResult& level, const Workload& workload);

@@ -10,6 +10,8 @@
 #include <stop_token>
 #include <thread>
 
+#include <sys/resource.h>
+
 namespace isoslice::load {
 
 std::atomic<bool> g_interrupted{false};
@@ -35,6 +37,13 @@ void fnv(uint64_t& h, const void* data, size_t n) {
 }
 
 }  // namespace
+
+double process_cpu_seconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  auto sec = [](const timeval& t) { return static_cast<double>(t.tv_sec) + static_cast<double>(t.tv_usec) * 1e-6; };
+  return sec(u.ru_utime) + sec(u.ru_stime);
+}
 
 double now_seconds() { return std::chrono::duration<double>(Clock::now() - origin()).count(); }
 
@@ -277,6 +286,7 @@ LevelResult run_level(Client& client, Workload& workload, const LevelSpec& spec)
   LevelResult res;
   res.spec = spec;
   LevelState st(client, workload, spec);
+  const double cpu_start = process_cpu_seconds();
   res.origin = now_seconds();
   res.measure_begin = st.measure_begin = res.origin + spec.warmup_seconds;
   st.end_time = spec.duration_seconds > 0 ? res.measure_begin + spec.duration_seconds
@@ -293,6 +303,7 @@ LevelResult run_level(Client& client, Workload& workload, const LevelSpec& spec)
   res.measure_end = res.measure_begin;
   for (const Sample& s : res.samples)
     if (!s.warmup) res.measure_end = std::max(res.measure_end, s.start + s.latency);
+  res.client_cpu_seconds = process_cpu_seconds() - cpu_start;
   res.late = st.late.load();
   res.cancelled_at_end = st.cancelled.load();
   res.first_messages = std::move(st.first_messages);

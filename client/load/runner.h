@@ -99,6 +99,7 @@ struct LevelResult {
   uint64_t cancelled_at_end = 0;  ///< Still running after the grace period, cancelled, not counted.
   std::vector<std::pair<absl::StatusCode, std::string>> first_messages;  ///< One message per error code.
   bool interrupted = false;     ///< Stopped early by SIGINT.
+  double client_cpu_seconds = 0;  ///< User + system CPU of this process during the level.
 };
 
 /// Seconds since the run's origin (the first call of this).
