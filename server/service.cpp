@@ -76,6 +76,18 @@ class RunState final : public JobSink {
     return finish_requested_;
   }
 
+  /// From now on a driver owns the job: it releases the ticket, not finish().
+  void hand_to_driver() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    driver_ = true;
+  }
+  /// Frees the admission share before the final status goes out, so a client
+  /// that sends its next job on seeing the status finds the slot free.
+  void release_ticket() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ticket.release();
+  }
+
   const std::string& request_id() const { return request_id_; }
   std::atomic<bool> cancel{false};
   std::atomic<uint64_t> bytes_in{0};
@@ -92,7 +104,7 @@ class RunState final : public JobSink {
   std::deque<v1::JobOutput> queue_;
   v1::JobOutput current_;  // the message being written
   RunReactor* reactor_;    // null once Finish has been called
-  bool writing_ = false, finish_requested_ = false, deadline_ = false;
+  bool writing_ = false, finish_requested_ = false, deadline_ = false, driver_ = false;
   grpc::Status status_;
   uint64_t bytes_out_ = 0;
   const Clock::time_point start_ = Clock::now();
@@ -210,19 +222,22 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
       return state_->finish(status_from_current_exception());
     }
     IsosliceService& svc = svc_;
+    state_->hand_to_driver();
     svc.drivers().post([&svc, state = state_, req = std::shared_ptr<JobRequest>(std::move(req_))] {
       svc.running_jobs().fetch_add(1);
+      grpc::Status status;
       try {
         if (state->cancel.load()) throw Cancelled();
         run_job(*req, svc.pool(), state->cancel, *state, svc.computing(), state->figures);
-        state->finish(grpc::Status::OK);
       } catch (...) {
-        state->finish(status_from_current_exception());
+        status = status_from_current_exception();
       }
       if (state->figures.extracted) svc.metrics().add_faces(state->figures.faces);
       req->cached_mesh.reset();
       req->mesh.reset();
       req->data.reset();
+      state->release_ticket();
+      state->finish(std::move(status));
       // Give the job's freed memory back to the system when the server is idle.
       if (svc.running_jobs().fetch_sub(1) == 1) malloc_trim(0);
     });
@@ -275,6 +290,7 @@ void RunState::finish(grpc::Status s) {
   if (finish_requested_) return;
   finish_requested_ = true;
   status_ = std::move(s);
+  if (!driver_) ticket.release();
   if (!status_.ok()) {
     queue_.clear();
     cancel.store(true);
