@@ -204,6 +204,7 @@ int run() {
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || grpc_port == 0) throw std::runtime_error("cannot listen on " + listen);
   grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+  if (!health) throw std::runtime_error("the gRPC health service did not start");
   health->SetServingStatus("", true);
   health->SetServingStatus(kServiceName, true);
 

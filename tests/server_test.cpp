@@ -113,6 +113,7 @@ class ServerProcess {
 
   const std::string& dir() const { return dir_; }
   std::string address() const { return "127.0.0.1:" + std::to_string(grpc_port_); }
+  std::string metrics_port() const { return std::to_string(metrics_port_); }
 
   std::shared_ptr<grpc::Channel> channel(std::shared_ptr<grpc::ChannelCredentials> creds = nullptr,
                                          const grpc::ChannelArguments& args = {}) const {
@@ -209,6 +210,41 @@ int health_status(const std::shared_ptr<grpc::Channel>& channel, const std::stri
   for (const grpc::Slice& sl : slices) bytes.append(reinterpret_cast<const char*>(sl.begin()), sl.size());
   if (bytes.empty()) return 0;
   return bytes.size() >= 2 && bytes[0] == 0x08 ? bytes[1] : -1;
+}
+
+// Server reflection by hand: one ServerReflectionRequest {7: list_services
+// ""} on the bidi stream; the raw response names the services.
+std::string reflection_services(const std::shared_ptr<grpc::Channel>& channel) {
+  grpc::GenericStub stub(channel);
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 10s);
+  grpc::CompletionQueue cq;
+  auto call = stub.PrepareCall(&ctx, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
+  void* tag = nullptr;
+  bool ok = false;
+  auto step = [&](intptr_t want) { return cq.Next(&tag, &ok) && ok && reinterpret_cast<intptr_t>(tag) == want; };
+  call->StartCall(reinterpret_cast<void*>(1));
+  if (!step(1)) return "";
+  const std::string req("\x3a\x00", 2);
+  grpc::Slice slice(req);
+  grpc::ByteBuffer request(&slice, 1), response;
+  call->Write(request, reinterpret_cast<void*>(2));
+  if (!step(2)) return "";
+  call->Read(&response, reinterpret_cast<void*>(3));
+  if (!step(3)) return "";
+  std::vector<grpc::Slice> slices;
+  std::string bytes;
+  if (response.Dump(&slices).ok())
+    for (const grpc::Slice& sl : slices) bytes.append(reinterpret_cast<const char*>(sl.begin()), sl.size());
+  ctx.TryCancel();
+  grpc::Status status;
+  call->Finish(&status, reinterpret_cast<void*>(4));
+  while (cq.Next(&tag, &ok) && reinterpret_cast<intptr_t>(tag) != 4) {
+  }
+  cq.Shutdown();
+  while (cq.Next(&tag, &ok)) {
+  }
+  return bytes;
 }
 
 // ---- Jobs --------------------------------------------------------------------------
@@ -1223,6 +1259,19 @@ TEST(server, ListFunctionsNamesTheBuiltinsAndFieldKinds) {
   EXPECT_EQ(kinds["sdf"].data_arrays_size(), 2);
   EXPECT_EQ(kinds["udf"].data_arrays(0), "POINTS");
   EXPECT_EQ(kinds["expression"].data_arrays_size(), 0);
+}
+
+TEST(server, HealthAndReflectionAreOn) {
+  ServerProcess server;
+  EXPECT_EQ(health_status(server.channel(), ""), 1);
+  EXPECT_EQ(health_status(server.channel(), "isoslice.v1.Isoslice"), 1);
+  const std::string services = reflection_services(server.channel());
+  EXPECT_NE(services.find("isoslice.v1.Isoslice"), std::string::npos) << services;
+  EXPECT_NE(services.find("grpc.health.v1.Health"), std::string::npos) << services;
+  httplib::Client http("127.0.0.1", std::stoi(server.metrics_port()));
+  auto res = http.Get("/healthz");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
 }
 
 TEST(server, MetricsAndLogsDescribeEachJob) {
