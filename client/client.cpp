@@ -409,6 +409,16 @@ absl::StatusOr<JobResult> Client::run(const JobRequest& job, const ProgressCallb
   }
   h.set_mesh_name(job.mesh_name);
   const bool stream_mesh = job.mesh_id.empty();
+  // Elements to upload, for the "upload" progress phase.
+  uint64_t upload_total = 0;
+  if (stream_mesh)
+    upload_total += job.mesh->positions.size() + job.mesh->triangles.size() + job.mesh->normals.size() +
+                    job.mesh->uvs.size() + job.mesh->colors.size();
+  const FieldSpec& f = job.field;
+  if (f.vertex_values) upload_total += f.vertex_values->size() + 3 * f.vertex_gradients.size();
+  if (f.grid) upload_total += f.grid->values.size();
+  if (f.reference_mesh) upload_total += f.reference_mesh->positions.size() + f.reference_mesh->triangles.size();
+  if (f.points) upload_total += 3 * f.points->size();
 
   CallPolicy policy(opts_, *impl_->channel, job.request_id);
   WireStats wire;
@@ -426,9 +436,14 @@ absl::StatusOr<JobResult> Client::run(const JobRequest& job, const ProgressCallb
 
     // Input: header, mesh, data, half-close. A failed write means the server
     // already ended the call; its status comes from Finish().
+    uint64_t uploaded = 0;
     auto write = [&](const v1::JobInput& m) {
       count(wire.messages_sent, wire.bytes_sent, m);
       if (!stream->Write(m)) throw StreamClosed{};
+      if (!progress || m.has_header()) return;
+      uploaded += m.has_mesh() ? m.mesh().values_f64_size() + m.mesh().values_f32_size() + m.mesh().indices_size()
+                               : m.data().values_size() + m.data().indices_size();
+      progress("upload", std::min(uploaded, upload_total), upload_total);
     };
     try {
       write(head);
@@ -534,7 +549,8 @@ absl::StatusOr<JobResult> Client::run(const JobRequest& job, const ProgressCallb
   }
 }
 
-absl::StatusOr<UploadResult> Client::upload_mesh(const TriangleMesh& mesh, std::string_view name) {
+absl::StatusOr<UploadResult> Client::upload_mesh(const TriangleMesh& mesh, std::string_view name,
+                                                 const ProgressCallback& progress) {
   if (!status_.ok()) return status_;
   v1::UploadInput head;
   *head.mutable_header()->mutable_mesh() = wire::mesh_info(mesh);
@@ -547,9 +563,15 @@ absl::StatusOr<UploadResult> Client::upload_mesh(const TriangleMesh& mesh, std::
     policy.prepare(ctx);
     v1::UploadReply reply;
     std::unique_ptr<grpc::ClientWriter<v1::UploadInput>> writer = impl_->stub->UploadMesh(&ctx, &reply);
+    const uint64_t total = mesh.positions.size() + mesh.triangles.size() + mesh.normals.size() +
+                           mesh.uvs.size() + mesh.colors.size();
+    uint64_t uploaded = 0;
     auto write = [&](const v1::UploadInput& m) {
       count(wire.messages_sent, wire.bytes_sent, m);
       if (!writer->Write(m)) throw StreamClosed{};
+      if (!progress || !m.has_mesh()) return;
+      uploaded += m.mesh().values_f64_size() + m.mesh().values_f32_size() + m.mesh().indices_size();
+      progress("upload", std::min(uploaded, total), total);
     };
     try {
       write(head);

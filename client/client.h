@@ -92,9 +92,10 @@ struct ClientOptions {
   int max_receive_message_bytes = 256 * 1024 * 1024;
 };
 
-/// A progress report from the server: the job's phase ("sampling",
+/// Progress of a job: "upload" while the client streams the mesh and field
+/// data (elements sent out of all), then the server's phases ("sampling",
 /// "crossings", "power_diagram", "refinement", "chaining", "cut",
-/// "picture"), and the work done out of the phase's total.
+/// "picture") with the work done out of the phase's total.
 using ProgressCallback =
     std::function<void(std::string_view phase, uint64_t done, uint64_t total)>;
 
@@ -230,7 +231,9 @@ class Client {
                                 std::stop_token stop = {});
 
   /// Stores `mesh` in the server's cache; returns its id for JobRequest::mesh_id.
-  absl::StatusOr<UploadResult> upload_mesh(const TriangleMesh& mesh, std::string_view name = {});
+  /// `progress` sees the "upload" phase.
+  absl::StatusOr<UploadResult> upload_mesh(const TriangleMesh& mesh, std::string_view name = {},
+                                           const ProgressCallback& progress = {});
 
   /// The server's built-in functions and field kinds.
   absl::StatusOr<FunctionList> list_functions();

@@ -819,8 +819,10 @@ RemoteOutcome run_remote(const JobSpec& spec) {
   load_field_data(spec, job.field, out.have_mesh ? &out.mesh : nullptr);
   out.seconds_reading = seconds_since(t0);
 
+  ProgressBar bar(!spec.quiet && isatty(STDERR_FILENO));
+  auto show = [&bar](std::string_view phase, uint64_t done, uint64_t total) { bar.update(phase, done, total); };
   if (spec.upload) {
-    absl::StatusOr<UploadResult> up = client->upload_mesh(out.mesh, spec.mesh_path);
+    absl::StatusOr<UploadResult> up = client->upload_mesh(out.mesh, spec.mesh_path, show);
     if (!up.ok()) throw_remote(up.status(), spec.server);
     out.upload = *up;
     job.mesh_id = up->mesh_id;
@@ -849,11 +851,7 @@ RemoteOutcome run_remote(const JobSpec& spec) {
                  spec.render.up == RenderOptions::Up::y};
   job.request_id = spec.request_id;
 
-  ProgressBar bar(!spec.quiet && isatty(STDERR_FILENO));
-  absl::StatusOr<JobResult> r =
-      client->run(job, [&bar](std::string_view phase, uint64_t done, uint64_t total) {
-        bar.update(phase, done, total);
-      });
+  absl::StatusOr<JobResult> r = client->run(job, show);
   bar.clear();
   if (!r.ok()) throw_remote(r.status(), spec.server);
   out.result = std::move(*r);
@@ -895,9 +893,12 @@ void print_remote_summary(const JobSpec& spec, const RemoteOutcome& job, const s
               static_cast<unsigned long long>(r.num_vertices),
               spec.normalize ? " (normalized to [-1,1]^3)" : "");
   if (job.upload)
-    std::printf("upload  mesh id %s (%s, %llu bytes on the server)\n", job.upload->mesh_id.c_str(),
-                job.upload->already_cached ? "already cached" : "stored",
-                static_cast<unsigned long long>(job.upload->bytes));
+    std::printf("upload  mesh id %s (%s, %llu bytes on the server; sent %llu messages, %llu bytes, "
+                "in %.3f s)\n",
+                job.upload->mesh_id.c_str(), job.upload->already_cached ? "already cached" : "stored",
+                static_cast<unsigned long long>(job.upload->bytes),
+                static_cast<unsigned long long>(job.upload->wire.messages_sent),
+                static_cast<unsigned long long>(job.upload->wire.bytes_sent), job.upload->wire.seconds_total);
   std::printf("field   %s\n", r.field_description.c_str());
   if (spec.method == IsolineMethod::plm)
     std::printf("method  plm, K = %d%s\n", spec.plm_subdivisions,
