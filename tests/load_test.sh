@@ -7,7 +7,8 @@
 #   3. a server capped at one job (--max_concurrent_jobs=1) under
 #      concurrency 8: the overload comes back as RESOURCE_EXHAUSTED, counted
 #      as shed, while jobs still succeed;
-#   4. bad flags exit 2.
+#   4. bad flags, and a job the server refuses (the probe before the load),
+#      exit 2.
 #
 # Usage: bash tests/load_test.sh BIN_DIR   (exit 77 = skipped: no server)
 set -u
@@ -187,6 +188,14 @@ if [ "$rc" -eq 2 ] && grep -q '^isoslice-load: error: ' "$TMP/bad.err"; then
   pass "unknown flag exits 2 with one error line"
 else
   fail "unknown flag exits 2 with one error line" "exit $rc" "$(cat "$TMP/bad.err")"
+fi
+
+"$LOAD" --target "127.0.0.1:$MAIN_PORT" --mesh icosphere:2 --field 'sin(' --duration 1 >/dev/null 2>"$TMP/probe.err"
+rc=$?
+if [ "$rc" -eq 2 ] && grep -q "^isoslice-load: error: .*probe.*INVALID_ARGUMENT" "$TMP/probe.err"; then
+  pass "a job the server refuses fails the probe with exit 2"
+else
+  fail "a job the server refuses fails the probe with exit 2" "exit $rc" "$(cat "$TMP/probe.err")"
 fi
 
 echo "load_test: $passed passed, $failed failed"

@@ -284,6 +284,9 @@ Jobs:
   --name LABEL        label in the reports
   --verify            check every result against the first of its mix entry (polyline
                       and point counts, and a hash of every point); mismatches are errors
+  --no-probe          skip the one job per mix entry run before the load (it makes a
+                      mix the server refuses fail at once, exit 2, and is --verify's
+                      reference)
 
 Output:
   a table on stdout (one row per level); latency is over successful jobs
@@ -293,8 +296,10 @@ Output:
   --quiet             no progress lines on stderr
   --help
 
-Exit status: 0 when the load ran (whatever the jobs' outcome), 2 for bad
-flags or config, 1 when the servers cannot be reached or a mesh cannot be uploaded.
+Exit status: 0 when the load ran (whatever the jobs' outcome); 2 for bad
+flags, config or meshes, or a probe job the server refuses as invalid; 1 when
+the servers cannot be reached, a mesh cannot be uploaded or the probe fails
+otherwise.
 )";
 }
 
@@ -372,6 +377,7 @@ std::optional<LoadOptions> parse_command_line(int argc, char** argv) {
       {"reuse", switch_flag([&] { single().reuse = true; })},
       {"name", value_flag([&](auto&, auto& v) { single().name = v; })},
       {"verify", switch_flag([&] { o.verify = true; })},
+      {"no-probe", switch_flag([&] { o.no_probe = true; })},
       {"json", value_flag([&](auto&, auto& v) { o.json = v; })},
       {"plot", value_flag([&](auto&, auto& v) { o.plot = v; })},
       {"csv", value_flag([&](auto&, auto& v) { o.csv = v; })},

@@ -102,6 +102,7 @@ struct LoadOptions {
   std::string config;            ///< --config FILE; else the single entry below.
   MixEntry single;
   bool verify = false;           ///< Compare each result with the entry's first.
+  bool no_probe = false;         ///< Skip the one job per entry run before the load.
 
   // Output.
   std::string json, plot, csv;

@@ -5,9 +5,11 @@
 // reports throughput, latency percentiles, time to first result and errors
 // by status code as a table, JSON, CSV and a PNG plot.
 //
-// Exit codes: 0 the load ran, 2 bad flags or config or meshes, 1 the servers
-// cannot be reached or a mesh cannot be uploaded. Errors are one line on
+// Exit codes: 0 the load ran; 2 bad flags, config or meshes, or a probe job
+// (one per mix entry, before the load) refused as invalid; 1 the servers
+// cannot be reached, a mesh cannot be uploaded, or a probe fails otherwise. Errors are one line on
 // stderr, prefixed "isoslice-load: error: ".
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <exception>
@@ -16,6 +18,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "client/client.h"
@@ -153,6 +156,41 @@ int run(int argc, char** argv) {
   }
   const double upload_seconds = now_seconds() - upload_start;
   Workload workload(std::move(prepared));
+
+  // One job per entry before the load: a mix the server refuses (a typo in
+  // an expression, a mesh over a cap) fails here, once, instead of as a
+  // level full of errors. With --verify its result becomes the reference.
+  if (!o.no_probe)
+    for (size_t i = 0; i < workload.entries().size(); ++i) {
+      const std::string label = workload.entries()[i].entry.label();
+      const JobRequest job = workload.request(i);
+      absl::StatusOr<JobResult> r;
+      for (int attempt = 0; attempt < 20; ++attempt) {
+        r = client.run(job);
+        // Busy (another load on the same server): wait for a free slot.
+        if (r.ok() || r.status().code() != absl::StatusCode::kResourceExhausted ||
+            r.status().message().find("max_concurrent_jobs") == std::string_view::npos)
+          break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(250));
+      }
+      if (!r.ok()) {
+        const std::string what = "mix entry '" + label + "': the probe job failed: " + status_text(r.status());
+        switch (r.status().code()) {
+          case absl::StatusCode::kInvalidArgument:
+          case absl::StatusCode::kNotFound:
+          case absl::StatusCode::kOutOfRange:
+          case absl::StatusCode::kFailedPrecondition:
+          case absl::StatusCode::kResourceExhausted: throw UsageError(what);
+          default: throw RemoteError(what);
+        }
+      }
+      if (o.verify) workload.check(i, fingerprint(*r));
+      char line[300];
+      std::snprintf(line, sizeof line, "probe %s: %llu polylines, %llu points, %.1f ms", label.c_str(),
+                    static_cast<unsigned long long>(r->num_polylines), static_cast<unsigned long long>(r->points),
+                    r->wire.seconds_total * 1e3);
+      progress(line);
+    }
 
   std::signal(SIGINT, on_sigint);
 
