@@ -1,7 +1,9 @@
 #include "server/job.h"
 
+#include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cctype>
 #include <cstdio>
 #include <cstdlib>
@@ -161,6 +163,16 @@ std::unique_ptr<Field> make_expression(const std::string& text) {
 void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel, JobSink& sink,
              std::atomic<int64_t>& computing, JobFigures& figures) {
   Computing busy(computing);
+  // Phase times for the debug log: where a slow job spent its time.
+  using Clock = std::chrono::steady_clock;
+  auto mark = Clock::now();
+  auto lap = [&mark] {
+    const auto now = Clock::now();
+    const double s = std::chrono::duration<double>(now - mark).count();
+    mark = now;
+    return s;
+  };
+  double t_mesh = 0, t_field = 0, t_extract = 0, t_cut = 0, t_picture = 0;
   auto send = [&](v1::JobOutput&& out) { busy.idle([&] { sink.send(std::move(out)); }); };
   const v1::JobHeader& h = req.header;
 
@@ -185,6 +197,7 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
     mesh_ptr = std::move(mesh);
   }
   const TriangleMesh& mesh = *mesh_ptr;
+  t_mesh = lap();
   figures.faces = mesh.num_faces();
   figures.vertices = mesh.num_vertices();
   check_cancel(cancel);
@@ -239,7 +252,9 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
     if (phase != IsolinePhase::done) sink.progress(phase_name(phase), done, total);
   };
   const std::vector<double> isovalues(h.isovalues().begin(), h.isovalues().end());
+  t_field = lap();
   IsolineResult result = extract_isolines(mesh, *field, isovalues, opts);
+  t_extract = lap();
   figures.extracted = true;
 
   StatsInfo info;
@@ -276,6 +291,7 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
     CutOptions cut_opts;  // the CLI's defaults
     cut_opts.cancel = &cancel;
     cut = cut_mesh(mesh, result, *field, cut_opts);
+    t_cut = lap();
     sink.progress("cut", 1, 1);
     s->set_cut_json(cut_stats_json(cut, st.seconds.total));
     s->set_seconds_cut(cut.stats.seconds);
@@ -300,6 +316,7 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
     }
     result.polylines = std::move(scene.polylines);
     sink.progress("picture", 1, 1);
+    t_picture = lap();
   }
   field.reset();
   if (!h.outputs().cut() && !picture) mesh_ptr.reset();  // the mesh is not needed any more
@@ -344,6 +361,10 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
 
   check_cancel(cancel);
   send(std::move(summary_out));
+  spdlog::debug(
+      "job_phases request_id={} mesh_seconds={:.3f} field_seconds={:.3f} extract_seconds={:.3f} "
+      "cut_seconds={:.3f} picture_seconds={:.3f} stream_seconds={:.3f}",
+      req.request_id, t_mesh, t_field, t_extract, t_cut, t_picture, lap());
 }
 
 }  // namespace isoslice::server
