@@ -278,9 +278,11 @@ done
 
 # The summary says where the job ran and what crossed the wire.
 if expect_ok "extract --server prints a summary" extract --mesh "$SPHERE" --field z --iso 0 \
-  --out "$TMP/summary.obj" --server "$S"; then
-  check "summary names the server" grep -q "^server  $S" "$TMP/stdout"
+  --out "$TMP/summary.obj" --server "$S" --request-id remote-cli-test-42; then
+  check "summary names the server and the request id" grep -q "^server  $S, request remote-cli-test-42:" \
+    "$TMP/stdout"
   check "summary counts the wire traffic" grep -Eq 'sent [0-9]+ messages \([0-9]+ bytes\), received' "$TMP/stdout"
+  check "the server logged the request id" grep -q 'request_id="remote-cli-test-42"' "$TMP/main.log"
 fi
 
 # ---- Mesh upload and reuse by id ----------------------------------------------------
@@ -338,6 +340,9 @@ expect_error "bad server list" 2 "server" extract --mesh "$SPHERE" --field z --i
 expect_ok "a good job after the bad ones" extract --mesh "$SPHERE" --field z --iso 0.25 --out "$TMP/after.obj" \
   --server "$S" --quiet
 
+expect_error "a deadline too short for the job" 1 "deadline exceeded" extract --mesh "$SPHERE" \
+  --field-geodesic 0 --iso 0.5 --out "$TMP/x.obj" --server "$S" --deadline 0.002
+
 # Nobody listening: UNAVAILABLE after the retries, said plainly, exit 1.
 expect_error "unreachable server" 1 "cannot reach server at 127.0.0.1:1" extract --mesh "$SPHERE" \
   --field z --iso 0 --out "$TMP/x.obj" --server 127.0.0.1:1
@@ -367,6 +372,13 @@ expect_ok "--token-file" extract --mesh "$SPHERE" --field z --iso 0 --out "$TMP/
   --token-file "$TMP/token" --quiet
 expect_ok "health needs no token" health --server "$A"
 stop_server auth
+
+# ---- A server with small caps ------------------------------------------------------------
+
+start_server small --max_faces=100
+expect_error "over a server's cap: RESOURCE_EXHAUSTED" 1 "RESOURCE_EXHAUSTED.*faces|faces.*RESOURCE_EXHAUSTED" \
+  extract --mesh "$SPHERE" --field z --iso 0 --out "$TMP/x.obj" --server "127.0.0.1:$small_PORT"
+stop_server small
 
 # ---- TLS and mutual TLS ---------------------------------------------------------------------
 
