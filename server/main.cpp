@@ -131,13 +131,16 @@ int run() {
   sigaddset(&set, SIGTERM);
   sigaddset(&set, SIGINT);
   pthread_sigmask(SIG_BLOCK, &set, nullptr);  // before any thread starts: they inherit it
-  Signals signals;
-  std::thread([&signals, set] { signals.wait_loop(set); }).detach();
+  static Signals signals;  // outlives run(): the sigwait thread never ends
+  std::thread([set] { signals.wait_loop(set); }).detach();
 
   auto logger = spdlog::stderr_logger_mt("isoslice");
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("ts=%Y-%m-%dT%H:%M:%S.%e%z level=%l %v");
-  spdlog::set_level(spdlog::level::from_str(absl::GetFlag(FLAGS_log_level)));
+  const std::string level = absl::GetFlag(FLAGS_log_level);
+  if (spdlog::level::from_str(level) == spdlog::level::off && level != "off")
+    throw std::invalid_argument("--log_level: '" + level + "' is not one of trace, debug, info, warn, error, off");
+  spdlog::set_level(spdlog::level::from_str(level));
 
   std::string token = absl::GetFlag(FLAGS_auth_token);
   if (!absl::GetFlag(FLAGS_auth_token_file).empty()) {
