@@ -353,7 +353,7 @@ class CallPolicy {
   std::optional<Clock::time_point> deadline_;
 };
 
-// Keeps the first failure's code, and tells how many attempts were made.
+// The last failure (code and message), saying how many attempts were made.
 absl::Status with_attempts(absl::Status s, int attempts) {
   if (s.ok() || attempts <= 1) return s;
   return absl::Status(s.code(), cat(s.message(), " (after ", attempts, " attempts)"));
