@@ -484,6 +484,123 @@ TEST(server, VertexValuesFieldMatchesCore) {
   EXPECT_NE(r.summary.stats_json().find("\"field\": \"z.txt\""), std::string::npos) << r.summary.stats_json();
 }
 
+TEST(server, EveryFieldKindMatchesCore) {
+  ServerProcess server;
+  auto stub = server.stub();
+  const TriangleMesh mesh = make_icosphere(3);
+  std::vector<std::pair<std::string, FieldSpec>> specs;
+  {
+    FieldSpec s;
+    s.kind = FieldSpec::Kind::vertex_values;
+    s.path = "values-with-gradients";
+    std::vector<double> v;
+    for (size_t i = 0; i < mesh.num_vertices(); ++i) {
+      v.push_back(mesh.vertex(i).x * mesh.vertex(i).y);
+      s.vertex_gradients.push_back({mesh.vertex(i).y, mesh.vertex(i).x, 0});
+    }
+    s.vertex_values = v;
+    specs.push_back({"vertex values with gradients", s});
+    s.vertex_gradients.clear();
+    s.linear = true;
+    specs.push_back({"vertex values, linear", s});
+  }
+  {
+    FieldSpec s;
+    s.kind = FieldSpec::Kind::grid;
+    s.path = "grid";
+    Grid3 g;
+    g.origin = {-1.2, -1.2, -1.2};
+    g.spacing = {0.2, 0.2, 0.2};
+    g.dims = {13, 13, 13};
+    for (size_t k = 0; k < 13; ++k)
+      for (size_t j = 0; j < 13; ++j)
+        for (size_t i = 0; i < 13; ++i) {
+          const Vec3 p = g.position(i, j, k);
+          g.values.push_back(static_cast<float>(p.x + 0.5 * p.y * p.z));
+        }
+    s.grid = g;
+    specs.push_back({"grid", s});
+    s.linear = true;
+    specs.push_back({"grid, trilinear", s});
+  }
+  {
+    FieldSpec s;
+    s.kind = FieldSpec::Kind::mesh_distance;
+    s.path = "reference";
+    TriangleMesh ref = make_torus(0.7, 0.2, 24, 12);
+    s.reference_mesh = ref;
+    specs.push_back({"signed distance", s});
+    s.unsigned_distance = true;
+    specs.push_back({"unsigned distance", s});
+  }
+  {
+    FieldSpec s;
+    s.kind = FieldSpec::Kind::point_cloud_distance;
+    s.path = "points";
+    std::vector<Vec3> pts;
+    for (int i = 0; i < 50; ++i) pts.push_back({std::cos(0.3 * i), std::sin(0.7 * i), 0.04 * i - 1});
+    s.points = pts;
+    specs.push_back({"point cloud", s});
+  }
+  {
+    FieldSpec s;
+    s.kind = FieldSpec::Kind::geodesic;
+    s.sources = "0,f 5 0.2 0.3 0.5";
+    s.geodesic_sources = std::vector<GeodesicSource>{GeodesicSource::at_vertex(0),
+                                                     GeodesicSource::on_face(5, {0.2, 0.3, 0.5})};
+    specs.push_back({"geodesic, exact", s});
+    s.heat = true;  // vertex sources only
+    s.sources = "0,7";
+    s.geodesic_sources = std::vector<GeodesicSource>{GeodesicSource::at_vertex(0), GeodesicSource::at_vertex(7)};
+    specs.push_back({"geodesic, heat", s});
+  }
+  const std::vector<double> isos = {0.1, 0.35};
+  for (const auto& [name, spec] : specs) {
+    SCOPED_TRACE(name);
+    v1::JobHeader h;
+    *h.mutable_mesh() = wire::mesh_info(mesh);
+    *h.mutable_field() = wire::field_description(spec);
+    for (double c : isos) h.add_isovalues(c);
+    h.mutable_outputs()->set_polylines(true);
+    h.mutable_outputs()->set_cut(true);
+    JobReply r = run_job(*stub, job_messages(h, &mesh, &spec));
+    ASSERT_TRUE(r.status.ok()) << name << ": " << r.status.error_message();
+    auto field = make_field(spec, mesh);
+    EXPECT_EQ(r.summary.field_description(), field->description());
+    const bool tree_field = spec.kind == FieldSpec::Kind::mesh_distance ||
+                            spec.kind == FieldSpec::Kind::point_cloud_distance;
+    if (tree_field) {
+      // Core's extraction with these (CGAL tree) fields is not repeatable
+      // within one process: a second extract_isolines call on a fresh field
+      // gives other polylines, even on one thread (reported with the
+      // server). So check the server's answer on its own: points on the
+      // isoline, bands covering the surface.
+      ASSERT_FALSE(r.polylines.empty());
+      double worst = 0;
+      for (const Polyline& p : r.polylines) {
+        std::vector<double> v(p.points.size());
+        std::vector<Vec3> g(p.points.size());
+        field->evaluate(p.points, {}, v, g);
+        for (double x : v) worst = std::max(worst, std::abs(x - isos[p.iso]));
+      }
+      EXPECT_LT(worst, 1e-4);
+      double area = 0;
+      for (const TriangleMesh& b : r.bands.bands) area += surface_area(b);
+      EXPECT_NEAR(area, surface_area(mesh), 1e-9 * surface_area(mesh));
+      continue;
+    }
+    IsolineResult local = extract_isolines(mesh, *field, isos);
+    EXPECT_FALSE(local.polylines.empty());
+    expect_same_polylines(r.polylines, local.polylines);
+    CutResult cut = cut_mesh(mesh, local, *field);
+    ASSERT_EQ(r.bands.bands.size(), cut.bands.size());
+    for (size_t b = 0; b < cut.bands.size(); ++b) {
+      EXPECT_EQ(r.bands.bands[b].positions, cut.bands[b].positions) << "band " << b;
+      EXPECT_EQ(r.bands.bands[b].triangles, cut.bands[b].triangles) << "band " << b;
+    }
+  }
+}
+
 TEST(server, SliceGivesCoreBands) {
   ServerProcess server;
   const TriangleMesh mesh = make_icosphere(3);
