@@ -275,6 +275,30 @@ TEST(VertexValues, RangeBoundsTheInterpolantOnFacesInTheBox) {
   }
 }
 
+TEST(VertexValues, EstimatedGradientsIgnoreTheFarSideOfAThinTube) {
+  // A thin torus tube: each vertex's two-ring wraps around the tube, and the
+  // far side projects almost onto the vertex in its tangent plane. Those
+  // points must not dominate the fit: on a linear field the tangential
+  // gradient stays close to the truth everywhere.
+  TriangleMesh mesh = make_torus(0.7, 0.02, 48, 8);
+  const Vec3 a{1.0, 0.5, 0.25};
+  std::vector<double> values(mesh.num_vertices());
+  for (size_t v = 0; v < values.size(); ++v) values[v] = dot(a, mesh.vertex(v));
+  const std::vector<Vec3> g = estimate_vertex_gradients(mesh, values);
+  double worst = 0;
+  for (size_t v = 0; v < values.size(); ++v) {
+    // Tube normal at v: from the tube's centre circle to v.
+    const Vec3 p = mesh.vertex(v);
+    const double rho = std::hypot(p.x, p.y);
+    const Vec3 centre{0.7 * p.x / rho, 0.7 * p.y / rho, 0};
+    Vec3 n = p - centre;
+    n = (1 / norm(n)) * n;
+    const Vec3 tangential = a - dot(a, n) * n;
+    worst = std::max(worst, norm(g[v] - tangential) / norm(a));
+  }
+  EXPECT_LT(worst, 0.35);
+}
+
 TEST(VertexValues, ZeroAreaFaceIsEvaluatedAlongItsLongestEdge) {
   // Two triangles and a sliver with a corner on the shared edge's midpoint.
   TriangleMesh m;

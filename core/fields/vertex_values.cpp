@@ -222,8 +222,16 @@ Vec3 surface_polynomial_fit(const TriangleMesh& mesh, std::span<const double> va
     const Vec3 d = (1 / h) * (mesh.vertex(j) - p);
     const double u = dot(d, t1), w = dot(d, t2), r2 = u * u + w * w;
     if (!(r2 > 1e-24)) continue;
+    // The fit treats f as a height function over the tangent plane: a point
+    // more than twice as far off the plane as along it (a fold, a crease,
+    // the far side of a thin part) is not on that graph.
+    const double off = dot(d, n);
+    if (off * off > 4 * r2) continue;
     ++used;
-    const double df = values[j] - values[v], weight = 1 / (r2 * r2);
+    // Weights by 3D distance: a point that projects close to v but lies far
+    // from it must not dominate.
+    const double d2 = norm2(d);
+    const double df = values[j] - values[v], weight = 1 / (d2 * d2);
     const double row[9] = {u,         w,         0.5 * u * u,   u * w,         0.5 * w * w,
                            u * u * u, u * u * w, u * w * w,     w * w * w};
     cubic.add(row, df, weight);

@@ -24,7 +24,10 @@
 //    expressed in the vertex's tangent plane (area-weighted vertex normal,
 //    face normals sign-aligned) and a cubic in u, v (9 terms, no constant)
 //    is fitted to the value differences by least squares weighted 1/r^4
-//    (r = tangential distance relative to the one-ring's RMS edge length).
+//    (r = 3D distance relative to the one-ring's RMS edge length; points
+//    more than twice as far off the tangent plane as along it, as across a
+//    fold or from the far side of a thin part, are left out: they are not on
+//    the height function the fit assumes).
 //    The gradient is its linear part (tangential, no normal component):
 //    third-order accurate for a smooth function on a planar region, which
 //    makes cubic interpolation fourth order there like with exact gradients.

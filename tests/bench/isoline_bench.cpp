@@ -882,10 +882,10 @@ Table fields_table(const Args& args) {
   row("expression (truth)", 0.3, 0, *truth, truth.get());
   // Per-vertex samples of the known function.
   std::vector<double> values(mesh.num_vertices());
+  std::vector<Vec3> exact_gradients(mesh.num_vertices());
   for (size_t v = 0; v < mesh.num_vertices(); ++v) {
     Vec3 p = mesh.vertex(v);
-    Vec3 g;
-    truth->evaluate({&p, 1}, {}, {&values[v], 1}, {&g, 1});
+    truth->evaluate({&p, 1}, {}, {&values[v], 1}, {&exact_gradients[v], 1});
   }
   for (auto interp : {VertexValuesOptions::Interpolation::linear,
                       VertexValuesOptions::Interpolation::cubic}) {
@@ -897,6 +897,11 @@ Table fields_table(const Args& args) {
     row(interp == VertexValuesOptions::Interpolation::linear ? "vertex values, linear"
                                                              : "vertex values, cubic",
         0.3, build, f, truth.get());
+  }
+  {
+    // The same samples with the true gradients: what the estimate could reach.
+    VertexValuesField f(mesh, values, exact_gradients);
+    row("vertex values, cubic, given gradients", 0.3, 0, f, truth.get());
   }
   // A 64^3 grid of the known function over the mesh's box.
   {
