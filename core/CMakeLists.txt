@@ -1,6 +1,7 @@
-# isoslice_base: meshes, I/O, parallel_for, closed-form fields and the grid
-# field (plain C++, and the wire helpers validate grids). No CGAL, so it
-# compiles fast and the light tests and the client library link only this.
+# isoslice_base: meshes, I/O (also the polyline and stats writers), parallel_for,
+# closed-form fields, the grid field (the wire helpers validate grids) and the
+# shard merge. No CGAL, so it compiles fast and the light tests and the client
+# library link only this; the client writes a sharded job's merged stats.
 add_library(isoslice_base STATIC
   mesh.cpp
   parallel.cpp
@@ -10,6 +11,7 @@ add_library(isoslice_base STATIC
   fields/builtins.cpp
   fields/grid.cpp
   shards.cpp
+  polyline_io.cpp
 )
 target_include_directories(isoslice_base PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(isoslice_base PUBLIC Threads::Threads PRIVATE isoslice_warnings)
@@ -24,7 +26,6 @@ add_library(isoslice_core STATIC
   isolines.cpp
   power_diagram.cpp
   plm.cpp
-  polyline_io.cpp
   cut_mesh.cpp
 )
 target_link_libraries(isoslice_core PUBLIC isoslice_base PRIVATE CGAL::CGAL isoslice_warnings)

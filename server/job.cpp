@@ -145,6 +145,39 @@ void for_each_piece_chunk(const IsolineResult& r, const std::function<void(v1::P
   if (chunk.crossings_size() > 0 || chunk.pieces_size() > 0) emit(std::move(chunk));
 }
 
+// The summary's typed copy of the stats (what stats_json writes).
+void fill_stats(const IsolineStats& st, v1::ExtractionStats& m) {
+  m.set_faces(st.faces);
+  m.set_vertices(st.vertices);
+  m.set_edges(st.edges);
+  m.set_degenerate_faces(st.degenerate_faces);
+  m.set_crossed_faces(st.crossed_faces);
+  m.set_faces_at_isovalue(st.faces_at_isovalue);
+  m.set_crossings(st.crossings);
+  m.set_polylines(st.polylines);
+  m.set_closed_polylines(st.closed_polylines);
+  m.set_points(st.points);
+  m.set_singular_points(st.singular_points);
+  m.set_hidden_components(st.hidden_components);
+  m.set_unresolved_regions(st.unresolved_regions);
+  m.set_unconverged_points(st.unconverged_points);
+  m.set_nan_points(st.nan_points);
+  m.set_nan_faces_total(st.nan_faces.size());
+  for (size_t i = 0; i < st.nan_faces.size() && i < kStatsMaxNanFaces; ++i) m.add_nan_faces(st.nan_faces[i]);
+  m.set_field_evaluations(st.field_evaluations);
+  m.set_threads(st.threads);
+  m.set_e_avg(st.e_avg);
+  m.set_e_max(st.e_max);
+  m.set_distance_bound(st.distance_bound);
+  m.set_seconds_topology(st.seconds.topology);
+  m.set_seconds_sampling(st.seconds.sampling);
+  m.set_seconds_crossings(st.seconds.crossings);
+  m.set_seconds_power_diagram(st.seconds.power_diagram);
+  m.set_seconds_refinement(st.seconds.refinement);
+  m.set_seconds_chaining(st.seconds.chaining);
+  m.set_seconds_total(st.seconds.total);
+}
+
 }  // namespace
 
 std::unique_ptr<Field> make_expression(const std::string& text) {
@@ -280,6 +313,7 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
   s->set_e_max(st.e_max);
   s->set_seconds_total(st.seconds.total);
   s->set_field_description(info.field_description);
+  fill_stats(st, *s->mutable_stats());
 
   // Everything is computed before anything streams, so that the outputs
   // come in the documented order (progress before results).
