@@ -9,14 +9,19 @@
 
 #include <algorithm>
 #include <cmath>
+#include <condition_variable>
 #include <fstream>
 #include <future>
+#include <iterator>
 #include <mutex>
 #include <random>
 #include <sstream>
+#include <thread>
 #include <utility>
 
 #include "core/errors.h"
+#include "core/polyline_io.h"
+#include "core/shards.h"
 #include "isoslice/v1/isoslice.grpc.pb.h"
 #include "proto/wire.h"
 
@@ -304,9 +309,14 @@ namespace {
 // Deadline, metadata and retries shared by every call.
 class CallPolicy {
  public:
-  CallPolicy(const ClientOptions& opts, grpc::Channel& channel, std::string request_id = {})
+  /// `deadline`: an absolute one shared with other calls (a sharded job's),
+  /// instead of deadline_seconds from now.
+  CallPolicy(const ClientOptions& opts, grpc::Channel& channel, std::string request_id = {},
+             std::optional<Clock::time_point> deadline = std::nullopt)
       : opts_(opts), channel_(channel), request_id_(std::move(request_id)), start_(Clock::now()) {
-    if (opts.deadline_seconds > 0)
+    if (deadline)
+      deadline_ = deadline;
+    else if (opts.deadline_seconds > 0)
       deadline_ = start_ + std::chrono::duration_cast<Clock::duration>(
                                std::chrono::duration<double>(opts.deadline_seconds));
   }
@@ -365,17 +375,116 @@ void count(uint64_t& messages, uint64_t& bytes, const Message& m) {
   bytes += m.ByteSizeLong() + 5;
 }
 
+bool finite(double x, double y, double z) { return std::isfinite(x) && std::isfinite(y) && std::isfinite(z); }
+
+// A PieceChunk into `r` (isoslice.proto): every crossing comes before every
+// piece, and pieces name crossings by index counted from the first.
+void append_pieces(const v1::PieceChunk& c, size_t num_isovalues, JobResult& r) {
+  if (c.crossings_size() > 0 && !r.pieces.empty())
+    throw InvalidInput(cat("piece chunk: crossing after ", r.pieces.size(), " pieces"));
+  for (const v1::CrossingMessage& m : c.crossings()) {
+    if (m.iso() >= num_isovalues)
+      throw InvalidInput(cat("crossing ", r.crossings.size(), ": isovalue ", m.iso(), " of ", num_isovalues));
+    if (!finite(m.x(), m.y(), m.z()) || !std::isfinite(m.t()))
+      throw InvalidInput(cat("crossing ", r.crossings.size(), ": non-finite coordinates"));
+    r.crossings.push_back({{m.x(), m.y(), m.z()}, m.edge(), m.vertex(), m.t()});
+    r.crossing_iso.push_back(m.iso());
+  }
+  for (const v1::PieceMessage& m : c.pieces()) {
+    const size_t i = r.pieces.size();
+    if (m.iso() >= num_isovalues) throw InvalidInput(cat("piece ", i, ": isovalue ", m.iso(), " of ", num_isovalues));
+    const bool loop = m.begin() == kNoFace && m.end() == kNoFace;
+    if (!loop && (m.begin() >= r.crossings.size() || m.end() >= r.crossings.size()))
+      throw InvalidInput(cat("piece ", i, ": crossings ", m.begin(), ", ", m.end(), " of ", r.crossings.size()));
+    if (m.interior_size() % 3 != 0) throw InvalidInput(cat("piece ", i, ": interior not in x, y, z threes"));
+    CurvePiece p;
+    p.face = m.face();
+    p.iso = m.iso();
+    p.begin = m.begin();
+    p.end = m.end();
+    p.edge = m.edge();
+    p.interior.reserve(m.interior_size() / 3);
+    for (int k = 0; k + 2 < m.interior_size(); k += 3) {
+      if (!finite(m.interior(k), m.interior(k + 1), m.interior(k + 2)))
+        throw InvalidInput(cat("piece ", i, ": non-finite interior point"));
+      p.interior.push_back({m.interior(k), m.interior(k + 1), m.interior(k + 2)});
+    }
+    r.pieces.push_back(std::move(p));
+  }
+}
+
+// The summary's stats; from its older key counts if the server sends no
+// ExtractionStats.
+void read_stats(const v1::JobSummary& s, JobResult& r) {
+  IsolineStats& st = r.stats;
+  if (!s.has_stats()) {
+    st.faces = r.num_faces;
+    st.vertices = r.num_vertices;
+    st.polylines = s.polylines();
+    st.closed_polylines = s.closed_polylines();
+    st.points = s.points();
+    st.crossed_faces = s.crossed_faces();
+    st.e_avg = s.e_avg();
+    st.e_max = s.e_max();
+    st.seconds.total = s.seconds_total();
+    return;
+  }
+  const v1::ExtractionStats& m = s.stats();
+  st.faces = m.faces();
+  st.vertices = m.vertices();
+  st.edges = m.edges();
+  st.degenerate_faces = m.degenerate_faces();
+  st.crossed_faces = m.crossed_faces();
+  st.faces_at_isovalue = m.faces_at_isovalue();
+  st.crossings = m.crossings();
+  st.polylines = m.polylines();
+  st.closed_polylines = m.closed_polylines();
+  st.points = m.points();
+  st.singular_points = m.singular_points();
+  st.hidden_components = m.hidden_components();
+  st.unresolved_regions = m.unresolved_regions();
+  st.unconverged_points = m.unconverged_points();
+  st.nan_points = m.nan_points();
+  st.nan_faces.assign(m.nan_faces().begin(), m.nan_faces().end());
+  r.nan_faces_total = std::max<uint64_t>(m.nan_faces_total(), st.nan_faces.size());
+  st.field_evaluations = m.field_evaluations();
+  st.threads = m.threads();
+  st.e_avg = m.e_avg();
+  st.e_max = m.e_max();
+  st.distance_bound = m.distance_bound();
+  st.seconds.topology = m.seconds_topology();
+  st.seconds.sampling = m.seconds_sampling();
+  st.seconds.crossings = m.seconds_crossings();
+  st.seconds.power_diagram = m.seconds_power_diagram();
+  st.seconds.refinement = m.seconds_refinement();
+  st.seconds.chaining = m.seconds_chaining();
+  st.seconds.total = m.seconds_total();
+}
+
 }  // namespace
+
+struct Client::ShardCall {
+  uint64_t face_begin = 0, face_end = 0;
+  std::string mesh_id;  ///< The mesh by id; empty = stream job.mesh.
+  std::string request_id;
+  std::optional<Clock::time_point> deadline;  ///< The sharded job's.
+};
 
 absl::StatusOr<JobResult> Client::run(const JobRequest& job, const ProgressCallback& progress,
                                       std::stop_token stop) {
+  return run_attempts(job, progress, std::move(stop), nullptr);
+}
+
+absl::StatusOr<JobResult> Client::run_attempts(const JobRequest& job, const ProgressCallback& progress,
+                                               std::stop_token stop, const ShardCall* shard) {
   if (!status_.ok()) return status_;
+  const std::string& mesh_id = shard ? shard->mesh_id : job.mesh_id;
   // The header once; chunks are cut from the request anew on each attempt.
   v1::JobInput head;
   v1::JobHeader& h = *head.mutable_header();
   try {
-    if (!job.mesh_id.empty()) {
-      h.set_mesh_id(job.mesh_id);
+    if (!mesh_id.empty()) {
+      h.set_mesh_id(mesh_id);
     } else if (job.mesh) {
       *h.mutable_mesh() = wire::mesh_info(*job.mesh);
     } else {
@@ -396,8 +505,11 @@ absl::StatusOr<JobResult> Client::run(const JobRequest& job, const ProgressCallb
                       : job.hidden_search == HiddenSearch::off
                           ? v1::ExtractOptions::HIDDEN_SEARCH_OFF
                           : v1::ExtractOptions::HIDDEN_SEARCH_AUTO);
+  h.set_face_begin(shard ? shard->face_begin : job.face_begin);
+  h.set_face_end(shard ? shard->face_end : job.face_end);
   v1::Outputs& out = *h.mutable_outputs();
-  out.set_polylines(job.want_polylines);
+  out.set_polylines(shard ? false : job.want_polylines);
+  out.set_pieces(shard ? true : job.want_pieces);
   out.set_cut(job.want_cut);
   out.set_picture(job.want_picture);
   if (job.want_picture) {
@@ -408,7 +520,7 @@ absl::StatusOr<JobResult> Client::run(const JobRequest& job, const ProgressCallb
     p.set_y_up(job.picture.y_up);
   }
   h.set_mesh_name(job.mesh_name);
-  const bool stream_mesh = job.mesh_id.empty();
+  const bool stream_mesh = mesh_id.empty();
   // Elements to upload, for the "upload" progress phase.
   uint64_t upload_total = 0;
   if (stream_mesh)
@@ -420,7 +532,8 @@ absl::StatusOr<JobResult> Client::run(const JobRequest& job, const ProgressCallb
   if (f.reference_mesh) upload_total += f.reference_mesh->positions.size() + f.reference_mesh->triangles.size();
   if (f.points) upload_total += 3 * f.points->size();
 
-  CallPolicy policy(opts_, *impl_->channel, job.request_id);
+  CallPolicy policy(opts_, *impl_->channel, shard ? shard->request_id : job.request_id,
+                    shard ? shard->deadline : std::nullopt);
   WireStats wire;
   for (int attempt = 1;; ++attempt) {
     wire.attempts = attempt;
@@ -487,12 +600,15 @@ absl::StatusOr<JobResult> Client::run(const JobRequest& job, const ProgressCallb
             if (progress) progress(msg.progress().phase(), msg.progress().done(), msg.progress().total());
             break;
           case v1::JobOutput::kPolylines:
+          case v1::JobOutput::kPieces:
           case v1::JobOutput::kCutMesh:
           case v1::JobOutput::kPicture:
             if (!got_result) wire.seconds_to_first_result = seconds_between(t0, Clock::now());
             got_result = true;
             if (msg.has_polylines())
               wire::append_polylines(msg.polylines(), job.isovalues.size(), result.polylines);
+            else if (msg.has_pieces())
+              append_pieces(msg.pieces(), job.isovalues.size(), result);
             else if (msg.has_cut_mesh())
               bands.add(msg.cut_mesh());
             else
@@ -514,6 +630,7 @@ absl::StatusOr<JobResult> Client::run(const JobRequest& job, const ProgressCallb
             result.seconds_cut = s.seconds_cut();
             result.sorted_isovalues.assign(s.sorted_isovalues().begin(), s.sorted_isovalues().end());
             result.field_description = s.field_description();
+            read_stats(s, result);
             break;
           }
           default:
@@ -538,15 +655,328 @@ absl::StatusOr<JobResult> Client::run(const JobRequest& job, const ProgressCallb
                                                 result.sorted_isovalues.size(), " isovalues"));
       result.bands = std::move(bands.bands);
       result.band_original_vertex = std::move(bands.original_vertex);
+      result.peer = ctx.peer();
       wire.seconds_total = policy.elapsed();
       result.wire = wire;
       return result;
     }
     if (stop.stop_requested()) return absl::CancelledError("cancelled by the caller");
-    // Once results have arrived a retry would hand the caller a second copy.
-    if (got_result || !policy.retry(status, attempt, impl_->uniform(), stop))
-      return with_attempts(status, attempt);
+    // Results that arrived before a failure are dropped with `result`: the
+    // caller only ever gets a complete one, so a retry is safe at any point.
+    if (!policy.retry(status, attempt, impl_->uniform(), stop)) return with_attempts(status, attempt);
   }
+}
+
+namespace {
+
+// The addresses of a comma-separated target one by one, as targets of their
+// own ("127.0.0.1:5001"), or empty for a target that names one address or
+// leaves resolution to gRPC (a DNS name, a URI).
+std::vector<std::string> replica_addresses(const std::string& target) {
+  absl::StatusOr<std::string> t = grpc_target(target);
+  if (!t.ok() || t->find(',') == std::string::npos) return {};
+  std::string list;
+  for (const char* scheme : {"ipv4:", "ipv6:"})
+    if (t->rfind(scheme, 0) == 0) list = t->substr(std::string_view(scheme).size());
+  std::vector<std::string> out;
+  for (size_t start = 0; !list.empty();) {
+    const size_t comma = list.find(',', start);
+    out.push_back(list.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return out;
+}
+
+void add_wire(WireStats& a, const WireStats& b) {
+  a.messages_sent += b.messages_sent;
+  a.bytes_sent += b.bytes_sent;
+  a.messages_received += b.messages_received;
+  a.bytes_received += b.bytes_received;
+  a.attempts += b.attempts;
+}
+
+// The field as the stats' "field" key records it (the server's label).
+std::string field_label(const FieldSpec& f) {
+  switch (f.kind) {
+    case FieldSpec::Kind::expression: return f.expression;
+    case FieldSpec::Kind::geodesic: return f.sources;
+    default: return f.path;
+  }
+}
+
+// Order of the server's phases, for "the shard furthest behind".
+int phase_rank(std::string_view phase) {
+  static constexpr std::string_view kOrder[] = {"upload", "sampling", "crossings", "power_diagram",
+                                                "refinement", "chaining"};
+  for (size_t i = 0; i < std::size(kOrder); ++i)
+    if (phase == kOrder[i]) return static_cast<int>(i);
+  return static_cast<int>(std::size(kOrder));
+}
+
+// A replica's --max_concurrent_jobs refusal (server/admission.cpp), which
+// passes as its jobs end; other RESOURCE_EXHAUSTED answers are caps of the
+// request and final.
+bool job_cap_refusal(const absl::Status& s) {
+  return s.code() == absl::StatusCode::kResourceExhausted &&
+         s.message().find("--max_concurrent_jobs") != absl::string_view::npos;
+}
+
+}  // namespace
+
+absl::StatusOr<JobResult> Client::run_sharded(const JobRequest& job, int shards, const ProgressCallback& progress,
+                                              std::stop_token stop) {
+  if (!status_.ok()) return status_;
+  if (shards < 1) return absl::InvalidArgumentError(cat("shards: ", shards, " is not >= 1"));
+  if (shards == 1) return run(job, progress, std::move(stop));
+  if (job.want_cut)
+    return absl::InvalidArgumentError("the cut is not sharded: run a job with want_cut unsharded (shards = 1)");
+  if (job.want_picture)
+    return absl::InvalidArgumentError(
+        "the picture is not sharded: run a job with want_picture unsharded (shards = 1), or draw the merged "
+        "polylines");
+  if (!job.mesh) return absl::InvalidArgumentError("a sharded job needs job.mesh: its faces are what is split");
+  if (job.face_begin != 0 || job.face_end != 0)
+    return absl::InvalidArgumentError("a sharded job splits the whole mesh; leave face_begin and face_end at 0");
+  const Clock::time_point t0 = Clock::now();
+  std::optional<Clock::time_point> deadline;
+  if (opts_.deadline_seconds > 0)
+    deadline = t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(opts_.deadline_seconds));
+  // Connect every subchannel while the mesh uploads, so that round_robin has
+  // them all once the shards start.
+  impl_->channel->GetState(/*try_to_connect=*/true);
+
+  std::mutex progress_mutex;
+  WireStats wire;
+
+  // The mesh, once per replica (a cached mesh lives on the server that got
+  // it; round_robin would hand one upload to one replica). Uploads only save
+  // bytes: a shard whose replica lacks the mesh streams it.
+  std::string mesh_id = job.mesh_id;
+  if (mesh_id.empty()) {
+    const std::vector<std::string> addresses = replica_addresses(opts_.target);
+    const size_t n = std::max<size_t>(addresses.size(), 1);
+    std::vector<std::pair<uint64_t, uint64_t>> sent(n, {0, 0});
+    std::vector<absl::StatusOr<UploadResult>> ups(n, absl::UnknownError("not run"));
+    auto upload_one = [&](size_t i) {
+      ProgressCallback forward;
+      if (progress)
+        forward = [&, i](std::string_view phase, uint64_t done, uint64_t total) {
+          std::lock_guard<std::mutex> lock(progress_mutex);
+          sent[i] = {done, total};
+          uint64_t d = 0, t = 0;
+          for (auto [a, b] : sent) d += a, t += b;
+          progress(phase, d, t);
+        };
+      if (addresses.empty()) {
+        ups[i] = upload_mesh(*job.mesh, job.mesh_name, forward);
+        return;
+      }
+      ClientOptions o = opts_;
+      o.target = addresses[i];
+      if (deadline) o.deadline_seconds = std::max(1e-3, seconds_between(Clock::now(), *deadline));
+      Client one(o);
+      ups[i] = one.upload_mesh(*job.mesh, job.mesh_name, forward);
+    };
+    std::vector<std::thread> threads;
+    for (size_t i = 1; i < n; ++i) threads.emplace_back(upload_one, i);
+    upload_one(0);
+    for (std::thread& t : threads) t.join();
+    for (const absl::StatusOr<UploadResult>& up : ups)
+      if (up.ok()) {
+        add_wire(wire, up->wire);
+        if (mesh_id.empty()) mesh_id = up->mesh_id;
+      }
+    if (stop.stop_requested()) return absl::CancelledError("cancelled by the caller");
+    // A mesh every replica refuses (INVALID_ARGUMENT, a cap) fails the same
+    // way as a job; the shards stream it and report that.
+  }
+  const double seconds_upload = seconds_between(t0, Clock::now());
+
+  // The shards, one thread each. The first failure cancels the rest.
+  const std::vector<std::pair<size_t, size_t>> ranges = shard_face_ranges(job.mesh->num_faces(), shards);
+  const size_t k_shards = ranges.size();
+  std::vector<std::optional<absl::StatusOr<JobResult>>> results(k_shards);
+  std::vector<ShardReport> reports(k_shards);
+  struct Phase {
+    int rank = -1;  // -1: nothing reported yet
+    std::string name;
+    uint64_t done = 0, total = 0;
+  };
+  std::vector<Phase> phases(k_shards);
+  std::mutex mutex;  // guards running, first_error; cv waits on it
+  std::condition_variable shard_ended;
+  size_t running = k_shards;
+  absl::Status first_error;
+  std::stop_source cancel;
+  std::stop_callback forward_stop(stop, [&cancel] { cancel.request_stop(); });
+
+  auto report = [&](size_t k, std::string_view phase, uint64_t done, uint64_t total) {
+    if (!progress) return;
+    std::lock_guard<std::mutex> lock(progress_mutex);
+    phases[k] = {phase_rank(phase), std::string(phase), done, total};
+    int behind = -1;
+    for (const Phase& p : phases)
+      if (p.rank >= 0 && (behind < 0 || p.rank < behind)) behind = p.rank;
+    uint64_t d = 0, t = 0;
+    std::string name;
+    for (const Phase& p : phases)
+      if (p.rank == behind) d += p.done, t += p.total, name = p.name;
+    progress(name, d, t);
+  };
+
+  auto run_shard = [&](size_t k) {
+    const Clock::time_point s0 = Clock::now();
+    ShardCall call;
+    call.face_begin = ranges[k].first;
+    call.face_end = ranges[k].second;
+    call.mesh_id = mesh_id;
+    call.request_id = job.request_id.empty() ? std::string() : cat(job.request_id, "/", k);
+    call.deadline = deadline;
+    ProgressCallback forward;
+    if (progress) forward = [&, k](std::string_view phase, uint64_t done, uint64_t total) { report(k, phase, done, total); };
+    absl::StatusOr<JobResult> r = absl::UnknownError("not run");
+    int attempts = 0, refusals = 0;
+    for (;;) {
+      try {
+        r = run_attempts(job, forward, cancel.get_token(), &call);
+      } catch (const std::exception& e) {  // bad_alloc and the like: nothing escapes a thread
+        r = absl::InternalError(cat("shard ", k, ": ", e.what()));
+      }
+      attempts += r.ok() ? r->wire.attempts : 1;
+      if (r.ok() || cancel.stop_requested()) break;
+      if (r.status().code() == absl::StatusCode::kNotFound && !call.mesh_id.empty()) {
+        call.mesh_id.clear();  // that replica has no copy: stream the mesh
+        continue;
+      }
+      if (!job_cap_refusal(r.status())) break;
+      // The replica is full. Our own shards free slots as they end; without
+      // any of them running, back off as for UNAVAILABLE.
+      std::unique_lock<std::mutex> lock(mutex);
+      const bool others = running > 1;
+      if (!others && ++refusals >= opts_.max_attempts) break;
+      auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+                                      retry_delay_seconds(opts_, std::min(refusals + 1, 30), impl_->uniform())));
+      if (deadline && until >= *deadline) break;
+      const size_t before = running;
+      shard_ended.wait_until(lock, until, [&] { return running != before || cancel.stop_requested(); });
+      if (cancel.stop_requested()) break;
+    }
+    ShardReport& rep = reports[k];
+    rep.face_begin = call.face_begin;
+    rep.face_end = call.face_end;
+    rep.attempts = attempts;
+    rep.seconds = seconds_between(s0, Clock::now());
+    if (r.ok()) {
+      rep.peer = r->peer;
+      rep.request_id = r->request_id;
+      rep.seconds_extraction = r->seconds_extraction;
+    }
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      if (!r.ok() && first_error.ok() && !stop.stop_requested())
+        first_error = absl::Status(r.status().code(), cat("shard ", k, " (faces ", call.face_begin, "..",
+                                                          call.face_end, "): ", r.status().message()));
+      --running;
+      results[k] = std::move(r);
+    }
+    if (!results[k]->ok()) cancel.request_stop();
+    {
+      std::lock_guard<std::mutex> lock(progress_mutex);
+      phases[k].rank = -1;  // done: no longer behind
+    }
+    shard_ended.notify_all();
+  };
+  {
+    std::vector<std::thread> threads;
+    for (size_t k = 1; k < k_shards; ++k) threads.emplace_back(run_shard, k);
+    run_shard(0);
+    for (std::thread& t : threads) t.join();
+  }
+  if (stop.stop_requested()) return absl::CancelledError("cancelled by the caller");
+  if (!first_error.ok()) return first_error;
+
+  // Merge in face order.
+  JobResult out;
+  out.isovalues = job.isovalues;
+  std::vector<IsolineResult> parts;
+  parts.reserve(k_shards);
+  uint64_t nan_faces_total = 0;
+  std::vector<std::string> peers;
+  for (size_t k = 0; k < k_shards; ++k) {
+    JobResult& r = **results[k];
+    if (k == 0) {
+      out.request_id = job.request_id.empty() ? r.request_id : job.request_id;
+      out.mesh_id = r.mesh_id;
+      out.field_description = r.field_description;
+      out.num_faces = r.num_faces;
+      out.num_vertices = r.num_vertices;
+    }
+    if (std::find(peers.begin(), peers.end(), r.peer) == peers.end()) peers.push_back(r.peer);
+    nan_faces_total += r.nan_faces_total;
+    add_wire(wire, r.wire);
+    wire.seconds_to_accept = std::max(wire.seconds_to_accept, r.wire.seconds_to_accept);
+    IsolineResult p;
+    p.isovalues = job.isovalues;
+    p.crossings = std::move(r.crossings);
+    p.crossing_iso = std::move(r.crossing_iso);
+    p.pieces = std::move(r.pieces);
+    p.stats = std::move(r.stats);
+    parts.push_back(std::move(p));
+  }
+  results.clear();
+  IsolineResult merged;
+  try {
+    merged = merge_isoline_shards(std::move(parts));
+  } catch (const InvalidInput& e) {
+    return absl::DataLossError(cat("the shards do not merge: ", e.what()));
+  }
+  StatsInfo info;
+  info.mesh = job.mesh_name;
+  info.field = field_label(job.field);
+  info.field_description = out.field_description;
+  info.method = job.method;
+  info.samples = job.samples.value_or(IsolineOptions{}.samples);
+  info.plm_subdivisions = job.plm_subdivisions.value_or(IsolineOptions{}.plm_subdivisions);
+  info.tolerance = job.tolerance;
+  info.normalized = job.normalize;
+  out.stats_json = stats_json(merged, info);
+  // The shards sent their first kStatsMaxNanFaces each: the merged list's
+  // first ones are right (shards are in face order), its length may not be.
+  if (nan_faces_total > merged.stats.nan_faces.size()) {
+    auto replace = [&](const std::string& from, const std::string& to) {
+      const size_t at = out.stats_json.find(from);
+      if (at != std::string::npos) out.stats_json.replace(at, from.size(), to);
+    };
+    replace(cat("\"nan_faces_total\": ", merged.stats.nan_faces.size(), ","),
+            cat("\"nan_faces_total\": ", nan_faces_total, ","));
+    if (nan_faces_total > kStatsMaxNanFaces)
+      replace("\"nan_faces_truncated\": false", "\"nan_faces_truncated\": true");
+  }
+  out.nan_faces_total = std::max<uint64_t>(nan_faces_total, merged.stats.nan_faces.size());
+  const IsolineStats& st = merged.stats;
+  out.num_polylines = st.polylines;
+  out.closed_polylines = st.closed_polylines;
+  out.points = st.points;
+  out.crossed_faces = st.crossed_faces;
+  out.e_avg = st.e_avg;
+  out.e_max = st.e_max;
+  out.seconds_extraction = st.seconds.total;
+  if (job.want_polylines) out.polylines = std::move(merged.polylines);
+  if (job.want_pieces) {
+    out.crossings = std::move(merged.crossings);
+    out.crossing_iso = std::move(merged.crossing_iso);
+    out.pieces = std::move(merged.pieces);
+  }
+  out.stats = std::move(merged.stats);
+  for (size_t i = 0; i < peers.size(); ++i) out.peer += (i ? "," : "") + peers[i];
+  wire.seconds_total = seconds_between(t0, Clock::now());
+  wire.seconds_to_accept += seconds_upload;
+  // The merged result exists only once every shard is in.
+  wire.seconds_to_first_result = wire.seconds_total;
+  out.wire = wire;
+  out.shards = std::move(reports);
+  return out;
 }
 
 absl::StatusOr<UploadResult> Client::upload_mesh(const TriangleMesh& mesh, std::string_view name,

@@ -22,15 +22,21 @@
 // Retries: a call that fails with UNAVAILABLE is retried with exponential
 // backoff and full jitter, up to max_attempts, within the deadline, when it
 // is safe to: health checks, ListFunctions, UploadMesh (the id is the
-// content hash), and Run before any result of the job arrived (a job is a
-// pure function of its input, so running it again on another replica gives
-// the same answer). Each retry is a new call and so may pick another
-// replica. Other codes are returned at once.
+// content hash), and Run (a job is a pure function of its input, so running
+// it again on another replica gives the same answer), also when the replica
+// died while its results streamed: run() returns only a complete result, so
+// a partial one is dropped. Each retry is a new call and so may pick
+// another replica. Other codes are returned at once.
 //
 // Errors: the server's status code and message, unchanged. Client-side
 // problems use INVALID_ARGUMENT (a request that cannot be sent, e.g. a
 // FieldSpec without its data, a bad target), DATA_LOSS (a reply that breaks
 // the protocol) and FAILED_PRECONDITION (TLS files that cannot be read).
+//
+// Sharding (run_sharded): one large job split into face ranges that run
+// concurrently as separate jobs, spread over the target's replicas by
+// round_robin, and merged on the client (core/shards.h) into exactly the
+// polylines of one unsharded run.
 //
 // Thread safety: a Client may be shared by threads; each call is independent.
 #pragma once
@@ -131,6 +137,12 @@ struct JobRequest {
   bool want_picture = false;  ///< A PNG drawn by the server.
   PictureRequest picture{};
   std::string request_id{};  ///< Sent as x-request-id; empty = the server makes one.
+  /// Only faces [face_begin, face_end) are traced (a shard; face_end 0 =
+  /// through the last face). The whole mesh is still sent or named.
+  uint64_t face_begin = 0, face_end = 0;
+  /// Also return the raw result before chaining (JobResult::crossings,
+  /// crossing_iso, pieces), as merge_isoline_shards needs it.
+  bool want_pieces = false;
 };
 
 /// Traffic of one logical call, all attempts included. Bytes are the
@@ -145,9 +157,29 @@ struct WireStats {
   double seconds_total = 0;            ///< Whole call, retries included.
 };
 
+/// One shard of a run_sharded job: where it ran and what it cost.
+struct ShardReport {
+  uint64_t face_begin = 0, face_end = 0;  ///< Its face range.
+  std::string peer{};        ///< The replica that answered ("ipv4:127.0.0.1:50051").
+  std::string request_id{};
+  int attempts = 0;          ///< Calls made, retries included.
+  double seconds = 0;        ///< Wall time of the shard's calls.
+  double seconds_extraction = 0;  ///< Server compute time.
+};
+
 struct JobResult {
   std::vector<double> isovalues{};   ///< As requested; Polyline::iso indexes them.
   std::vector<Polyline> polylines{}; ///< In the server's deterministic order (if wanted).
+  /// The raw result (if want_pieces): canonical crossings, the isovalue of
+  /// each, and the per-face pieces referring to them by index, as in
+  /// IsolineResult.
+  std::vector<Crossing> crossings{};
+  std::vector<uint32_t> crossing_iso{};
+  std::vector<CurvePiece> pieces{};
+  /// The server's figures (those of stats_json, typed). nan_faces holds at
+  /// most the first 1000 (kStatsMaxNanFaces); nan_faces_total counts them all.
+  IsolineStats stats{};
+  uint64_t nan_faces_total = 0;
   /// The cut (if wanted): bands[b] between sorted_isovalues[b-1] and [b];
   /// band_original_vertex[b][v] the input vertex of band vertex v, or
   /// kNoFace for a vertex the cut created.
@@ -164,7 +196,9 @@ struct JobResult {
   uint64_t num_polylines = 0, closed_polylines = 0, points = 0, crossed_faces = 0;
   double e_avg = 0, e_max = 0;
   double seconds_extraction = 0, seconds_cut = 0;  ///< Server compute time.
+  std::string peer{};  ///< The server that answered (its gRPC peer address).
   WireStats wire{};
+  std::vector<ShardReport> shards{};  ///< run_sharded: one per shard, in face order.
 };
 
 /// What upload_mesh stored.
@@ -230,6 +264,37 @@ class Client {
   absl::StatusOr<JobResult> run(const JobRequest& job, const ProgressCallback& progress = {},
                                 std::stop_token stop = {});
 
+  /// Runs `job` as `shards` jobs over contiguous face ranges
+  /// (shard_face_ranges), concurrently, one thread each, and merges them
+  /// (merge_isoline_shards). The polylines (and with want_pieces the
+  /// crossings and pieces) are bit-identical to run(job)'s. Needs job.mesh,
+  /// whose face count is split. The mesh is uploaded first to each address of
+  /// a comma-separated target (to the one channel otherwise) and the shards
+  /// name it by id; a shard that meets NOT_FOUND (an evicted mesh, a
+  /// restarted replica, a DNS target's other addresses) streams it instead.
+  /// A job.mesh_id given is used instead of uploading.
+  ///
+  /// Retries: each shard as run() (UNAVAILABLE, within max_attempts and the
+  /// deadline, all shards sharing the deadline); a shard refused for a
+  /// replica's --max_concurrent_jobs waits for another shard to end, or
+  /// backs off when none of its own is running, and tries again. The first
+  /// shard to fail otherwise cancels the others and its status is returned.
+  ///
+  /// The result: stats are the merge's (counts summed over the shards, e_max
+  /// and distance_bound the maxima, e_avg the shards' mean weighted by their
+  /// points, times the slowest shard's; field_evaluations counts the edges two
+  /// shards share twice), stats_json is core's stats_json of them; wire sums
+  /// every call, upload included; shards reports each shard. shards == 1 is
+  /// run(job). INVALID_ARGUMENT for shards < 1, and with shards > 1 for
+  /// want_cut or want_picture (the cut and the picture need the whole
+  /// result; run them unsharded) or a job without `mesh`. `progress` is
+  /// called from the shard threads, one call at a time: "upload", then the
+  /// phase of the shard furthest behind with done/total summed over the
+  /// shards in it.
+  absl::StatusOr<JobResult> run_sharded(const JobRequest& job, int shards,
+                                        const ProgressCallback& progress = {},
+                                        std::stop_token stop = {});
+
   /// Stores `mesh` in the server's cache; returns its id for JobRequest::mesh_id.
   /// `progress` sees the "upload" phase.
   absl::StatusOr<UploadResult> upload_mesh(const TriangleMesh& mesh, std::string_view name = {},
@@ -244,6 +309,11 @@ class Client {
   absl::StatusOr<bool> health(std::string_view service = "");
 
  private:
+  struct ShardCall;  // a shard's face range, mesh id and shared deadline
+  /// run(), or with `shard` one shard of run_sharded: its face range, mesh
+  /// id and request id, pieces instead of polylines, the job's deadline.
+  absl::StatusOr<JobResult> run_attempts(const JobRequest& job, const ProgressCallback& progress,
+                                         std::stop_token stop, const ShardCall* shard);
   struct Impl;
   ClientOptions opts_;
   absl::Status status_;

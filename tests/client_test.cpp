@@ -1,7 +1,10 @@
 // The client library: target parsing, retry backoff, errors without a
 // server, and against real isoslice-server processes (if built): results
 // equal to in-process extraction, upload and reuse by id, round_robin over
-// two replicas, and a killed replica's calls retried on the other.
+// two replicas, and a killed replica's calls retried on the other. Sharded
+// jobs (run_sharded) over two replicas: bit-identical to one job and to
+// in-process extraction, with a killed replica, an unknown mesh id, and more
+// shards than the replicas admit at once.
 #include "client/client.h"
 
 #include <fcntl.h>
@@ -23,6 +26,7 @@
 
 #include "core/fields/builtins.h"
 #include "core/isolines.h"
+#include "core/polyline_io.h"
 #include "core/shapes.h"
 
 extern char** environ;
@@ -219,7 +223,8 @@ TEST(Client, StopRequestCancels) {
 /// An isoslice-server child process on ephemeral 127.0.0.1 ports.
 class ServerProcess {
  public:
-  explicit ServerProcess(const std::string& name, const std::string& listen = "127.0.0.1:0") {
+  explicit ServerProcess(const std::string& name, const std::string& listen = "127.0.0.1:0",
+                         std::vector<std::string> flags = {}) {
     const std::string bin = std::string(ISOSLICE_BIN_DIR) + "/isoslice-server";
     if (access(bin.c_str(), X_OK) != 0) return;
     dir_ = std::filesystem::temp_directory_path() / ("client_test_" + name + "_" + std::to_string(getpid()));
@@ -228,6 +233,7 @@ class ServerProcess {
     log_ = (dir_ / "log").string();
     std::vector<std::string> args = {bin, "--listen=" + listen, "--metrics_listen=127.0.0.1:0",
                                      "--port_file=" + ports};
+    args.insert(args.end(), flags.begin(), flags.end());
     std::vector<char*> argv;
     for (std::string& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -426,6 +432,215 @@ TEST(ClientServer, RetriesReachAServerThatComesUpLate) {
   EXPECT_GT(r->wire.attempts, 1);
   EXPECT_FALSE(r->polylines.empty());
   std::printf("reached after %d attempts, %.2f s\n", r->wire.attempts, r->wire.seconds_total);
+}
+
+// ---- Sharded jobs ----------------------------------------------------------------
+
+TEST(ClientShards, RequestsThatCannotBeShardedAreInvalidArgument) {
+  // Checked before any call: no server needed.
+  Client client({.target = "127.0.0.1:" + std::to_string(free_port())});
+  TriangleMesh mesh = make_icosphere(1);
+  JobRequest job = small_job(mesh);
+  EXPECT_EQ(client.run_sharded(job, 0).status().code(), absl::StatusCode::kInvalidArgument);
+  JobRequest cut = job;
+  cut.want_cut = true;
+  absl::StatusOr<JobResult> r = client.run_sharded(cut, 2);
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("cut is not sharded"), absl::string_view::npos) << r.status();
+  JobRequest picture = job;
+  picture.want_picture = true;
+  EXPECT_EQ(client.run_sharded(picture, 2).status().code(), absl::StatusCode::kInvalidArgument);
+  JobRequest by_id = job;
+  by_id.mesh = nullptr;
+  by_id.mesh_id = std::string(64, 'a');
+  EXPECT_EQ(client.run_sharded(by_id, 2).status().code(), absl::StatusCode::kInvalidArgument);
+  JobRequest ranged = job;
+  ranged.face_end = 10;
+  EXPECT_EQ(client.run_sharded(ranged, 2).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+void expect_same_raw_result(const JobResult& r, const IsolineResult& local) {
+  ASSERT_EQ(r.crossings.size(), local.crossings.size());
+  EXPECT_EQ(r.crossing_iso, local.crossing_iso);
+  for (size_t i = 0; i < r.crossings.size(); ++i) {
+    const Crossing &a = r.crossings[i], &b = local.crossings[i];
+    EXPECT_TRUE(a.position == b.position && a.edge == b.edge && a.vertex == b.vertex && a.t == b.t)
+        << "crossing " << i;
+  }
+  ASSERT_EQ(r.pieces.size(), local.pieces.size());
+  for (size_t i = 0; i < r.pieces.size(); ++i) {
+    const CurvePiece &a = r.pieces[i], &b = local.pieces[i];
+    EXPECT_TRUE(a.face == b.face && a.iso == b.iso && a.begin == b.begin && a.end == b.end && a.edge == b.edge &&
+                a.interior == b.interior)
+        << "piece " << i;
+  }
+}
+
+/// The stats JSON without what depends on where and how the work ran: the
+/// seconds, threads, field evaluations (two shards both sample the edges
+/// they share) and e_avg (a sharded job's is the shards' point-weighted mean).
+std::string stats_without_timings(const std::string& json) {
+  std::istringstream in(json);
+  std::string line, out;
+  bool in_seconds = false;
+  while (std::getline(in, line)) {
+    if (line.find("\"seconds\": {") != std::string::npos) in_seconds = true;
+    const bool skip = in_seconds || line.find("\"threads\"") != std::string::npos ||
+                      line.find("\"field_evaluations\"") != std::string::npos ||
+                      line.find("\"e_avg\"") != std::string::npos;
+    if (in_seconds && line.find('}') != std::string::npos) in_seconds = false;
+    if (!skip) out += line + "\n";
+  }
+  return out;
+}
+
+TEST(ClientServer, PiecesAndTypedStatsComeBackWhenAsked) {
+  ServerProcess server("pieces");
+  REQUIRE_SERVER(server);
+  Client client({.target = server.address(), .deadline_seconds = 60});
+  TriangleMesh mesh = make_icosphere(3);
+  JobRequest job = small_job(mesh);
+  job.want_pieces = true;
+  absl::StatusOr<JobResult> r = client.run(job);
+  ASSERT_TRUE(r.ok()) << r.status();
+  IsolineResult local = extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
+  expect_same_polylines(r->polylines, local.polylines);
+  expect_same_raw_result(*r, local);
+  EXPECT_EQ(r->stats.faces, local.stats.faces);
+  EXPECT_EQ(r->stats.edges, local.stats.edges);
+  EXPECT_EQ(r->stats.crossings, local.stats.crossings);
+  EXPECT_EQ(r->stats.crossed_faces, local.stats.crossed_faces);
+  EXPECT_EQ(r->stats.points, local.stats.points);
+  EXPECT_EQ(r->stats.e_max, local.stats.e_max);
+  EXPECT_GT(r->stats.seconds.total, 0);
+  EXPECT_FALSE(r->peer.empty());
+  // stats_json, rebuilt from the typed stats, is the server's but for timings.
+  StatsInfo info{"icosphere", job.field.expression, r->field_description, IsolineMethod::power, 10, 1, 0, false};
+  IsolineResult typed;
+  typed.isovalues = job.isovalues;
+  typed.polylines = r->polylines;
+  typed.stats = r->stats;
+  EXPECT_EQ(stats_json(typed, info), r->stats_json);
+  // Without want_pieces, none.
+  job.want_pieces = false;
+  r = client.run(job);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_TRUE(r->crossings.empty() && r->pieces.empty());
+}
+
+/// A sharded job's checks: polylines bit-identical to one job on the
+/// replicas and to in-process extraction, crossings and pieces identical to
+/// in-process, and the same stats but for timings.
+void check_sharded(Client& client, const TriangleMesh& mesh, JobRequest job, const std::string& what) {
+  SCOPED_TRACE(what);
+  const IsolineResult local =
+      extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
+  ASSERT_GT(local.polylines.size(), 0u);
+  absl::StatusOr<JobResult> single = client.run(job);
+  ASSERT_TRUE(single.ok()) << single.status();
+  expect_same_polylines(single->polylines, local.polylines);
+  job.want_pieces = true;
+  for (int n : {2, 3, 5}) {
+    SCOPED_TRACE(std::to_string(n) + " shards");
+    int calls = 0;
+    absl::StatusOr<JobResult> r = client.run_sharded(job, n, [&](std::string_view phase, uint64_t done, uint64_t total) {
+      EXPECT_FALSE(phase.empty());
+      EXPECT_LE(done, total);
+      ++calls;
+    });
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_GT(calls, 0);
+    expect_same_polylines(r->polylines, single->polylines);
+    expect_same_raw_result(*r, local);
+    EXPECT_EQ(stats_without_timings(r->stats_json), stats_without_timings(single->stats_json));
+    EXPECT_EQ(r->num_polylines, single->num_polylines);
+    EXPECT_EQ(r->points, single->points);
+    EXPECT_EQ(r->crossed_faces, single->crossed_faces);
+    EXPECT_EQ(r->e_max, single->e_max);
+    EXPECT_EQ(r->num_faces, mesh.num_faces());
+    ASSERT_EQ(r->shards.size(), static_cast<size_t>(n));
+    EXPECT_EQ(r->shards.front().face_begin, 0u);
+    EXPECT_EQ(r->shards.back().face_end, mesh.num_faces());
+    for (size_t k = 1; k < r->shards.size(); ++k) EXPECT_EQ(r->shards[k].face_begin, r->shards[k - 1].face_end);
+    for (const ShardReport& s : r->shards) EXPECT_FALSE(s.peer.empty());
+    EXPECT_GE(r->wire.attempts, n);
+  }
+}
+
+TEST(ClientShards, ShardedRunOverTwoReplicasEqualsOneRunBitForBit) {
+  ServerProcess a("sh_a"), b("sh_b");
+  REQUIRE_SERVER(a);
+  REQUIRE_SERVER(b);
+  Client client({.target = a.address() + "," + b.address(), .deadline_seconds = 120});
+  {
+    // Closed curves at three levels; c = 0 passes exactly through the
+    // vertices at (R + r, 0, 0) and (R - r, 0, 0), where y = z = 0.
+    TriangleMesh torus = make_torus(0.7, 0.25, 96, 48);
+    JobRequest job;
+    job.mesh = &torus;
+    job.mesh_name = "torus";
+    job.field.expression = "x*y + z + 0.2*sin(7*x)*y";
+    job.isovalues = {-0.15, 0.0, 0.2};
+    const IsolineResult local = extract_isolines(torus, *make_expression_field(job.field.expression), job.isovalues);
+    size_t at_vertices = 0;
+    for (const Crossing& x : local.crossings) at_vertices += x.edge == kNoFace;
+    EXPECT_GE(at_vertices, 2u) << "the test wants crossings at vertices";
+    check_sharded(client, torus, job, "torus");
+  }
+  {
+    // Open curves through vertices and along edges lying at c = 0.
+    TriangleMesh grid = make_grid(-1, -1, 1, 1, 40, 40);
+    JobRequest job;
+    job.mesh = &grid;
+    job.mesh_name = "grid";
+    job.field.expression = "x";
+    job.isovalues = {0.0, 0.3, -0.55};
+    check_sharded(client, grid, job, "grid");
+  }
+  // Both replicas worked.
+  EXPECT_GT(a.jobs(), 0) << "replica a: " << a.jobs() << ", b: " << b.jobs();
+  EXPECT_GT(b.jobs(), 0) << "replica a: " << a.jobs() << ", b: " << b.jobs();
+}
+
+TEST(ClientShards, ShardsOfAKilledReplicaAreRetriedOnTheOther) {
+  ServerProcess a("shk_a"), b("shk_b");
+  REQUIRE_SERVER(a);
+  REQUIRE_SERVER(b);
+  Client client({.target = a.address() + "," + b.address(), .deadline_seconds = 60});
+  TriangleMesh mesh = make_icosphere(4);
+  JobRequest job = small_job(mesh);
+  ASSERT_TRUE(client.run_sharded(job, 2).ok());
+  a.kill_now();
+  absl::StatusOr<JobResult> r = client.run_sharded(job, 4);
+  ASSERT_TRUE(r.ok()) << r.status();
+  IsolineResult local = extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
+  expect_same_polylines(r->polylines, local.polylines);
+  for (const ShardReport& s : r->shards) EXPECT_NE(s.peer.find(b.address()), std::string::npos) << s.peer;
+}
+
+TEST(ClientShards, AnUnknownMeshIdIsStreamedInstead) {
+  ServerProcess server("shid");
+  REQUIRE_SERVER(server);
+  Client client({.target = server.address(), .deadline_seconds = 60});
+  TriangleMesh mesh = make_icosphere(3);
+  JobRequest job = small_job(mesh);
+  job.mesh_id = std::string(64, '0');  // not cached: each shard gets NOT_FOUND, then streams
+  absl::StatusOr<JobResult> r = client.run_sharded(job, 3);
+  ASSERT_TRUE(r.ok()) << r.status();
+  IsolineResult local = extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
+  expect_same_polylines(r->polylines, local.polylines);
+}
+
+TEST(ClientShards, MoreShardsThanTheReplicaAdmitsWaitForEachOther) {
+  ServerProcess server("shcap", "127.0.0.1:0", {"--max_concurrent_jobs=1"});
+  REQUIRE_SERVER(server);
+  Client client({.target = server.address(), .deadline_seconds = 120});
+  TriangleMesh mesh = make_icosphere(4);
+  JobRequest job = small_job(mesh);
+  absl::StatusOr<JobResult> r = client.run_sharded(job, 4);
+  ASSERT_TRUE(r.ok()) << r.status();
+  IsolineResult local = extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
+  expect_same_polylines(r->polylines, local.polylines);
 }
 
 }  // namespace
