@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -432,6 +433,15 @@ std::optional<LoadOptions> parse_command_line(int argc, char** argv) {
     for (double c : o.sweep)
       if (c != std::floor(c) || c > 4096) throw UsageError("--sweep: concurrencies must be integers in [1, 4096]");
   if (!o.tls_key.empty() && o.tls_cert.empty()) throw UsageError("--tls-key needs --tls-cert");
+  // Outputs are written after the load: a typo in their folder should not
+  // cost a whole run.
+  for (auto [flag, path] : {std::pair{"--json", &o.json}, {"--plot", &o.plot}, {"--csv", &o.csv}}) {
+    if (path->empty()) continue;
+    const std::filesystem::path dir = std::filesystem::path(*path).parent_path();
+    std::error_code ec;
+    if (!dir.empty() && !std::filesystem::is_directory(dir, ec))
+      throw UsageError(std::string(flag) + ": folder " + dir.string() + " does not exist");
+  }
   return o;
 }
 

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "client/load/report.h"
+#include "core/errors.h"
 
 namespace isoslice::load {
 namespace {
@@ -158,8 +159,9 @@ struct Panel {
 };
 
 /// Frame, grid lines and tick labels of a panel.
+/// y tick labels are y's values divided by `y_unit` (1000: ms shown as s).
 void draw_axes(Canvas& c, const Panel& p, const Axis& x, const std::vector<std::pair<double, std::string>>& xticks,
-               const Axis& y, const std::string& xlabel, const std::string& ylabel, const std::string& title) {
+               const Axis& y, double y_unit, const std::string& xlabel, const std::string& ylabel, const std::string& title) {
   c.color(kGrid);
   for (auto& [v, label] : xticks) c.line(x.t(v), p.y0, x.t(v), p.y1, 1);
   for (double v : y.ticks()) c.line(p.x0, y.t(v), p.x1, y.t(v), 1);
@@ -173,7 +175,7 @@ void draw_axes(Canvas& c, const Panel& p, const Axis& x, const std::vector<std::
   }
   for (double v : y.ticks()) {
     c.line(p.x0 - 5, y.t(v), p.x0, y.t(v), 1.2);
-    c.text(ms_label(v), p.x0 - 8, y.t(v), 13, 1, 0.5);
+    c.text(ms_label(v / y_unit), p.x0 - 8, y.t(v), 13, 1, 0.5);
   }
   c.text(xlabel, (p.x0 + p.x1) / 2, p.y1 + 32, 14, 0.5, 1);
   c.text(ylabel, p.x0 - 52, (p.y0 + p.y1) / 2, 14, 0.5, 0, false, true);
@@ -182,8 +184,10 @@ void draw_axes(Canvas& c, const Panel& p, const Axis& x, const std::vector<std::
 
 }  // namespace
 
-void write_latency_plot(const std::string& path, const std::string& title, const std::vector<LevelResult>& levels,
-                        const std::vector<LevelSummary>& summaries) {
+namespace {
+
+cairo_status_t draw_plot(const std::string& path, const std::string& title, const std::vector<LevelResult>& levels,
+                         const std::vector<LevelSummary>& summaries) {
   constexpr int W = 1500, H = 640;
   Canvas c(W, H);
   c.color(kInk);
@@ -227,7 +231,10 @@ void write_latency_plot(const std::string& path, const std::string& title, const
   std::vector<std::pair<double, std::string>> pticks = {{0, "0%"}, {std::log10(2.0), "50%"}};
   const char* nines[] = {"90%", "99%", "99.9%", "99.99%", "99.999%", "99.9999%"};
   for (int k = 1; k <= static_cast<int>(xp.hi) && k <= 6; ++k) pticks.push_back({k, nines[k - 1]});
-  draw_axes(c, left, xp, pticks, y, "percentile", "latency (ms)",
+  // Jobs of many seconds read better in seconds.
+  const double y_unit = y.hi > 20000 ? 1000 : 1;
+  const std::string y_label = y_unit > 1 ? "latency (s)" : "latency (ms)";
+  draw_axes(c, left, xp, pticks, y, y_unit, "percentile", y_label,
             "Latency by percentile (successful jobs" + std::string(y.log ? ", log scale)" : ")"));
 
   cairo_save(c.cr());
@@ -302,7 +309,8 @@ void write_latency_plot(const std::string& path, const std::string& title, const
   xt.p1 = right.x1;
   std::vector<std::pair<double, std::string>> tticks;
   for (double v : xt.ticks()) tticks.push_back({v, ms_label(v)});
-  draw_axes(c, right, xt, tticks, y2, "time the job returned, since start (s)", "latency (ms)", "Latency over time (one dot per job)");
+  draw_axes(c, right, xt, tticks, y2, y_unit, "time the job returned, since start (s)", y_label,
+            "Latency over time (one dot per job)");
 
   cairo_save(c.cr());
   cairo_rectangle(c.cr(), right.x0, right.y0, right.x1 - right.x0, right.y1 - right.y0);
@@ -365,8 +373,19 @@ void write_latency_plot(const std::string& path, const std::string& title, const
   if (any_warmup) key("warmup (not counted)", false, kWarmup);
 
   cairo_surface_flush(c.surface());
-  if (cairo_surface_write_to_png(c.surface(), path.c_str()) != CAIRO_STATUS_SUCCESS)
-    throw std::runtime_error("--plot: cannot write " + path);
+  return cairo_surface_write_to_png(c.surface(), path.c_str());
+}
+
+}  // namespace
+
+void write_latency_plot(const std::string& path, const std::string& title, const std::vector<LevelResult>& levels,
+                        const std::vector<LevelSummary>& summaries) {
+  const cairo_status_t status = draw_plot(path, title, levels, summaries);
+  // Every cairo object is gone: drop cairo's font caches too, so that leak
+  // checkers (ASan) see a clean exit.
+  cairo_debug_reset_static_data();
+  if (status != CAIRO_STATUS_SUCCESS)
+    throw IoError("--plot: cannot write " + path + ": " + cairo_status_to_string(status));
 }
 
 }  // namespace isoslice::load

@@ -83,8 +83,8 @@ std::string report_json(const RunInfo& info, const std::vector<LevelSummary>& le
 std::string samples_csv(const std::vector<LevelResult>& levels, const Workload& workload);
 
 /// Draws the PNG: latency against percentile (one curve per level) and
-/// latency over time (one dot per job, failures marked). Throws
-/// std::runtime_error if cairo cannot write the file.
+/// latency over time (one dot per job, failures marked). Throws IoError if
+/// cairo cannot write the file.
 void write_latency_plot(const std::string& path, const std::string& title,
                         const std::vector<LevelResult>& levels, const std::vector<LevelSummary>& summaries);
 
