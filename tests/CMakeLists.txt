@@ -58,6 +58,13 @@ if(ISOSLICE_BUILD_TESTS)
     add_test(NAME load_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/load_test.sh ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
     set_tests_properties(load_test PROPERTIES TIMEOUT 180 SKIP_RETURN_CODE 77)
   endif()
+  if(TARGET isoslice-load AND TARGET isoslice-server)
+    # Three replicas under one round_robin load: fair shares from /metrics, a
+    # SIGKILLed replica loses no job, a restarted one gets work again.
+    add_test(NAME replicas_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/replicas_test.sh
+             ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
+    set_tests_properties(replicas_test PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
+  endif()
 endif()
 
 if(ISOSLICE_BUILD_BENCH AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)

@@ -1,0 +1,220 @@
+#!/usr/bin/env bash
+# Scale-out across replicas (issue 6), for real: three isoslice-server
+# processes on ephemeral 127.0.0.1 ports behind one round_robin channel of
+# isoslice-load (one process, so one channel and one rotation):
+#   1. fair share: a bounded closed-loop load at concurrency 6; each
+#      replica's isoslice_jobs_total{code="OK"} (from its /metrics) is within
+#      [0.5, 1.5] x total/3, and every job succeeded and verified;
+#   2. failover and return: a second load; once the victim has done some of
+#      it, it is SIGKILLed mid-load, and no job is lost (every job succeeds,
+#      retried on the others, --verify finds no mismatch). A new process on
+#      the same port (the address the channel knows) then receives work from
+#      that same channel again before the load ends;
+#   3. a third load: the restarted replica gets its fair share again.
+# Jobs are small (icosphere:3, 1280 faces) and timeouts generous, for a
+# loaded 2-core machine.
+#
+# Usage: bash tests/replicas_test.sh BIN_DIR   (exit 77 = skipped: no server)
+set -u
+
+if [ $# -lt 1 ]; then
+  echo "usage: $0 BIN_DIR" >&2
+  exit 2
+fi
+LOAD="$1/isoslice-load"
+SERVER="$1/isoslice-server"
+PY=/usr/bin/python3
+if [ ! -x "$SERVER" ]; then
+  echo "replicas_test: $SERVER not built; skipping"
+  exit 77
+fi
+if [ ! -x "$LOAD" ]; then
+  echo "replicas_test: $LOAD not found or not executable" >&2
+  exit 1
+fi
+
+TMP=$(mktemp -d)
+declare -A PID GRPC METRICS
+LOAD_PID=""
+cleanup() {
+  [ -n "$LOAD_PID" ] && kill -KILL "$LOAD_PID" 2>/dev/null
+  for name in "${!PID[@]}"; do kill -KILL "${PID[$name]}" 2>/dev/null; done
+  wait 2>/dev/null
+  rm -rf "$TMP"
+}
+trap cleanup EXIT
+
+passed=0
+failed=0
+pass() { passed=$((passed + 1)); echo "ok   $1"; }
+fail() {
+  failed=$((failed + 1))
+  echo "FAIL $1"
+  shift
+  for line in "$@"; do echo "       $line"; done
+}
+
+# start_server NAME [LISTEN]: a server on LISTEN (default an ephemeral port);
+# sets PID, GRPC and METRICS of NAME from its port file.
+start_server() {
+  local name=$1 listen=${2:-127.0.0.1:0}
+  local ports="$TMP/$name.ports"
+  rm -f "$ports"
+  "$SERVER" --listen="$listen" --metrics_listen=127.0.0.1:0 --port_file="$ports" --workers=1 \
+    --max_concurrent_jobs=8 --log_level=warn >>"$TMP/$name.log" 2>&1 &
+  PID[$name]=$!
+  for _ in $(seq 1 300); do
+    if [ -s "$ports" ] && grep -q '^metrics=' "$ports"; then
+      GRPC[$name]=$(sed -n 's/^grpc=//p' "$ports")
+      METRICS[$name]=$(sed -n 's/^metrics=//p' "$ports")
+      return 0
+    fi
+    if ! kill -0 "${PID[$name]}" 2>/dev/null; then
+      echo "replicas_test: server $name exited:" >&2
+      cat "$TMP/$name.log" >&2
+      exit 1
+    fi
+    sleep 0.1
+  done
+  echo "replicas_test: server $name wrote no port file in 30 s" >&2
+  exit 1
+}
+
+# ok_jobs NAME: the server's isoslice_jobs_total{code="OK"} (0 if absent).
+ok_jobs() {
+  curl -s --max-time 10 "http://127.0.0.1:${METRICS[$1]}/metrics" |
+    awk '/^isoslice_jobs_total\{code="OK"\}/ { n = $2 } END { printf "%d\n", n + 0 }'
+}
+
+# check NAME JSON PYTHON_EXPRESSIONS...: each expression, with d the parsed
+# JSON and l its first level, must be true.
+check() {
+  local name=$1 json=$2
+  shift 2
+  local out
+  if out=$("$PY" - "$json" "$@" 2>&1 <<'PYEOF'
+import json, sys
+d = json.load(open(sys.argv[1]))
+l = d["levels"][0]
+bad = [e for e in sys.argv[2:] if not eval(e)]
+for e in bad:
+    print("false: " + e)
+if bad:
+    print("level: " + json.dumps({k: l[k] for k in ("jobs", "ok", "errors", "mismatches", "retried",
+                                                    "errors_by_code", "error_messages")}))
+sys.exit(1 if bad else 0)
+PYEOF
+  ); then
+    pass "$name"
+  else
+    fail "$name" "$out"
+  fi
+}
+
+# fair NAME BEFORE_A BEFORE_B BEFORE_C: each replica's OK jobs since BEFORE_*
+# within [0.5, 1.5] x their mean.
+fair() {
+  local name=$1
+  local a=$(($(ok_jobs a) - $2)) b=$(($(ok_jobs b) - $3)) c=$(($(ok_jobs c) - $4))
+  local total=$((a + b + c))
+  # 2 * 3 * x >= total and 2 * 3 * x <= 3 * total: x in [0.5, 1.5] * total / 3.
+  local bad=""
+  for x in $a $b $c; do
+    if [ $((6 * x)) -lt "$total" ] || [ $((2 * x)) -gt "$total" ]; then bad=1; fi
+  done
+  if [ "$total" -gt 0 ] && [ -z "$bad" ]; then
+    pass "$name (a $a, b $b, c $c)"
+  else
+    fail "$name" "OK jobs per replica: a $a, b $b, c $c (total $total)"
+  fi
+}
+
+# A closed loop over the three replicas; the rest of the flags are the run's.
+LOAD_FLAGS=(--mesh icosphere:3 --field torus --iso 3 --concurrency 6 --warmup 0 --verify
+            --timeout 60 --max-attempts 8 --quiet)
+
+start_server a
+start_server b
+start_server c
+TARGET="127.0.0.1:${GRPC[a]},127.0.0.1:${GRPC[b]},127.0.0.1:${GRPC[c]}"
+echo "replicas: $TARGET"
+
+# --- 1. fair share ------------------------------------------------------------
+a0=$(ok_jobs a) b0=$(ok_jobs b) c0=$(ok_jobs c)
+"$LOAD" --target "$TARGET" "${LOAD_FLAGS[@]}" --requests 150 --json "$TMP/fair.json" \
+  >"$TMP/fair.out" 2>"$TMP/fair.err"
+rc=$?
+if [ "$rc" -ne 0 ]; then
+  fail "bounded load over 3 replicas exits 0" "exit $rc" "$(head -c 600 "$TMP/fair.err")"
+else
+  pass "bounded load over 3 replicas exits 0"
+  check "every job succeeded and verified" "$TMP/fair.json" \
+    'l["jobs"] == 150 and l["ok"] == 150 and l["errors"] == 0 and l["mismatches"] == 0'
+  fair "each replica got a fair share" "$a0" "$b0" "$c0"
+fi
+
+# --- 2. a replica SIGKILLed mid-load, then restarted on its port ---------------
+a0=$(ok_jobs a) b0=$(ok_jobs b) c0=$(ok_jobs c)
+PORT_C=${GRPC[c]}
+"$LOAD" --target "$TARGET" "${LOAD_FLAGS[@]}" --duration 14 --json "$TMP/kill.json" \
+  >"$TMP/kill.out" 2>"$TMP/kill.err" &
+LOAD_PID=$!
+# Mid-load: once the victim has finished some of this load's jobs.
+killed=""
+for _ in $(seq 1 200); do
+  if [ $(($(ok_jobs c) - c0)) -ge 10 ]; then
+    kill -KILL "${PID[c]}"
+    wait "${PID[c]}" 2>/dev/null
+    killed=1
+    break
+  fi
+  sleep 0.1
+done
+if [ -n "$killed" ]; then
+  pass "replica c SIGKILLed mid-load after $(($(ok_jobs a) + $(ok_jobs b) - a0 - b0)) jobs on a and b"
+else
+  fail "replica c SIGKILLed mid-load" "it did not finish 10 jobs of the load in 20 s"
+fi
+sleep 2
+# The same address: the load's channel knows no other.
+start_server c "127.0.0.1:$PORT_C"
+if [ "${GRPC[c]}" = "$PORT_C" ]; then
+  pass "replica c restarted on its port $PORT_C"
+else
+  fail "replica c restarted on its port $PORT_C" "it listens on ${GRPC[c]}"
+fi
+wait "$LOAD_PID"
+rc=$?
+LOAD_PID=""
+returned=$(ok_jobs c)
+if [ "$rc" -ne 0 ]; then
+  fail "load through the kill exits 0" "exit $rc" "$(head -c 600 "$TMP/kill.err")"
+else
+  pass "load through the kill exits 0"
+  check "no job lost: every job succeeded and verified" "$TMP/kill.json" \
+    'l["jobs"] > 0 and l["ok"] == l["jobs"] and l["errors"] == 0 and l["mismatches"] == 0' \
+    'l["cancelled_at_end"] == 0'
+  "$PY" -c 'import json, sys; l = json.load(open(sys.argv[1]))["levels"][0]
+print("       %d jobs, %d of them retried" % (l["jobs"], l["retried"]))' "$TMP/kill.json"
+fi
+if [ "$returned" -gt 0 ]; then
+  pass "the restarted replica got work from the same channel ($returned jobs)"
+else
+  fail "the restarted replica got work from the same channel" "its jobs_total{code=\"OK\"} is 0"
+fi
+
+# --- 3. after the restart: a fair share again ---------------------------------
+a0=$(ok_jobs a) b0=$(ok_jobs b) c0=$(ok_jobs c)
+"$LOAD" --target "$TARGET" "${LOAD_FLAGS[@]}" --requests 150 --json "$TMP/again.json" \
+  >"$TMP/again.out" 2>"$TMP/again.err"
+rc=$?
+if [ "$rc" -ne 0 ]; then
+  fail "second bounded load exits 0" "exit $rc" "$(head -c 600 "$TMP/again.err")"
+else
+  check "second load: every job succeeded and verified" "$TMP/again.json" \
+    'l["ok"] == 150 and l["errors"] == 0 and l["mismatches"] == 0'
+  fair "the restarted replica has its fair share again" "$a0" "$b0" "$c0"
+fi
+
+echo "replicas_test: $passed passed, $failed failed"
+[ "$failed" -eq 0 ]
