@@ -48,7 +48,8 @@ fail() {
   for line in "$@"; do echo "       $line"; done
 }
 
-# start_server NAME FLAGS...: starts a server on ephemeral ports, sets PORT.
+# start_server NAME FLAGS...: starts a server on ephemeral ports, sets PORT
+# and PID.
 start_server() {
   local name=$1
   shift
@@ -56,6 +57,7 @@ start_server() {
     --log_level=warn "$@" >"$TMP/$name.log" 2>&1 &
   local pid=$!
   SERVER_PIDS="$SERVER_PIDS $pid"
+  PID=$pid
   for _ in $(seq 1 150); do
     if [ -s "$TMP/$name.ports" ] && grep -q '^grpc=' "$TMP/$name.ports"; then
       PORT=$(sed -n 's/^grpc=//p' "$TMP/$name.ports")
@@ -105,6 +107,7 @@ start_server main --max_concurrent_jobs=8
 MAIN_PORT=$PORT
 "$LOAD" --target "127.0.0.1:$MAIN_PORT" --mesh icosphere:3 --field torus --iso 3 --concurrency 2 \
   --duration 3 --warmup 0.5 --verify --json "$TMP/run.json" --plot "$TMP/run.png" --csv "$TMP/run.csv" \
+  --server-pid "$PID" \
   >"$TMP/run.out" 2>"$TMP/run.err"
 rc=$?
 if [ "$rc" -ne 0 ]; then
@@ -124,7 +127,8 @@ else
     'l["first_result_seconds"]["p50"] <= l["latency_seconds"]["max"]' \
     'l["jobs_per_second"] > 0 and abs(l["faces_per_second"] - 1280 * l["jobs_per_second"]) < 1e-6 * l["faces_per_second"]' \
     'l["mb_sent_per_second"] > 0 and l["mb_received_per_second"] > 0' \
-    '2.5 < l["seconds"] < 10 and l["warmup_jobs"] > 0'
+    '2.5 < l["seconds"] < 10 and l["warmup_jobs"] > 0' \
+    'l["server"]["cpu_cores"] > 0 and 0 < l["server"]["peak_rss_bytes"] <= l["server"]["vm_hwm_bytes"]'
   if [ -s "$TMP/run.png" ] && [ "$(head -c 8 "$TMP/run.png" | od -An -tx1 | tr -d ' \n')" = "89504e470d0a1a0a" ]; then
     pass "plot is a non-empty PNG"
   else

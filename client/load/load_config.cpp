@@ -294,6 +294,8 @@ Output:
   --json FILE         the same figures as JSON
   --plot FILE.png     latency percentile curves and latency over time (cairo)
   --csv FILE          one line per job
+  --server-pid P[,P]  servers running on this machine: report their CPU (cores used),
+                      peak resident set and VmHWM per level, from /proc
   --quiet             no progress lines on stderr
   --help
 
@@ -383,6 +385,14 @@ std::optional<LoadOptions> parse_command_line(int argc, char** argv) {
       {"plot", value_flag([&](auto&, auto& v) { o.plot = v; })},
       {"csv", value_flag([&](auto&, auto& v) { o.csv = v; })},
       {"quiet", switch_flag([&] { o.quiet = true; })},
+      {"server-pid", value_flag([&](auto& n, auto& v) {
+         for (double pid : parse_number_list(v, "--" + n)) {
+           if (pid != std::floor(pid) || pid < 1 || pid > INT32_MAX) throw UsageError("--server-pid: bad pid");
+           if (!std::filesystem::exists("/proc/" + std::to_string(static_cast<int>(pid)) + "/stat"))
+             throw UsageError("--server-pid: no process " + std::to_string(static_cast<int>(pid)));
+           o.server_pids.push_back(static_cast<int>(pid));
+         }
+       })},
   };
 
   for (int i = 1; i < argc; ++i) {

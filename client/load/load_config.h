@@ -104,6 +104,8 @@ struct LoadOptions {
   bool verify = false;           ///< Compare each result with the entry's first.
   bool no_probe = false;         ///< Skip the one job per entry run before the load.
 
+  std::vector<int> server_pids;  ///< --server-pid: local servers to watch in /proc.
+
   // Output.
   std::string json, plot, csv;
   bool quiet = false;

@@ -220,6 +220,7 @@ int run(int argc, char** argv) {
     spec.shed_backoff_seconds = o.shed_backoff_ms / 1e3;
     spec.verify = o.verify;
     spec.seed = o.seed;
+    spec.server_pids = o.server_pids;
     progress(spec.label + ": running");
     results.push_back(run_level(client, workload, spec));
     summaries.push_back(summarize(results.back(), workload));

@@ -115,6 +115,10 @@ LevelSummary summarize(const LevelResult& level, const Workload& workload) {
   s.interrupted = level.interrupted;
   const double wall = level.measure_end - level.origin;
   if (wall > 0) s.client_cpu_cores = level.client_cpu_seconds / wall;
+  s.server_watched = !spec.server_pids.empty();
+  if (wall > 0) s.server_cpu_cores = level.server_cpu_seconds / wall;
+  s.server_peak_rss = level.server_peak_rss;
+  s.server_vm_hwm = level.server_vm_hwm;
   const size_t n_entries = workload.entries().size();
   std::vector<std::vector<double>> entry_latency(n_entries);
   std::vector<uint64_t> entry_errors(n_entries, 0);
@@ -228,6 +232,14 @@ void print_report(std::ostream& out, const RunInfo& info, const std::vector<Leve
   out << "load generator CPU (cores):";
   for (const LevelSummary& s : levels) out << "  " << s.label << " " << fmt("%.2f", s.client_cpu_cores);
   out << "\n";
+  if (!levels.empty() && levels.front().server_watched) {
+    out << "server CPU (cores) / peak RSS / VmHWM (MB):";
+    for (const LevelSummary& s : levels)
+      out << "  " << s.label << " " << fmt("%.2f", s.server_cpu_cores) << " / "
+          << fmt("%.0f", static_cast<double>(s.server_peak_rss) / 1e6) << " / "
+          << fmt("%.0f", static_cast<double>(s.server_vm_hwm) / 1e6);
+    out << "\n";
+  }
 
   bool any_errors = false;
   for (const LevelSummary& s : levels) any_errors = any_errors || !s.errors_by_code.empty();
@@ -317,6 +329,9 @@ std::string report_json(const RunInfo& info, const std::vector<LevelSummary>& le
     j << "      \"warmup_jobs\": " << s.warmup_jobs << ",\n";
     j << "      \"interrupted\": " << (s.interrupted ? "true" : "false") << ",\n";
     j << "      \"client_cpu_cores\": " << json_number(s.client_cpu_cores) << ",\n";
+    if (s.server_watched)
+      j << "      \"server\": {\"cpu_cores\": " << json_number(s.server_cpu_cores)
+        << ", \"peak_rss_bytes\": " << s.server_peak_rss << ", \"vm_hwm_bytes\": " << s.server_vm_hwm << "},\n";
     j << "      \"jobs_per_second\": " << json_number(s.jobs_per_second) << ",\n";
     j << "      \"faces_per_second\": " << json_number(s.faces_per_second) << ",\n";
     j << "      \"mb_sent_per_second\": " << json_number(s.mb_sent_per_second) << ",\n";

@@ -60,6 +60,11 @@ struct LevelSummary {
   /// The load generator's own CPU (user + system) per wall second of the
   /// level, warmup included: on a shared machine, what it took from the server.
   double client_cpu_cores = 0;
+  /// With --server-pid: the servers' CPU per wall second of the level (2.0 =
+  /// both cores of this machine), peak resident set and VmHWM, bytes.
+  bool server_watched = false;
+  double server_cpu_cores = 0;
+  uint64_t server_peak_rss = 0, server_vm_hwm = 0;
 };
 
 LevelSummary summarize(const LevelResult& level, const Workload& workload);

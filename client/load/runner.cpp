@@ -10,7 +10,11 @@
 #include <stop_token>
 #include <thread>
 
+#include <fstream>
+#include <sstream>
+
 #include <sys/resource.h>
+#include <unistd.h>
 
 namespace isoslice::load {
 
@@ -43,6 +47,44 @@ double process_cpu_seconds() {
   getrusage(RUSAGE_SELF, &u);
   auto sec = [](const timeval& t) { return static_cast<double>(t.tv_sec) + static_cast<double>(t.tv_usec) * 1e-6; };
   return sec(u.ru_utime) + sec(u.ru_stime);
+}
+
+/// utime + stime of a process, seconds; 0 if it cannot be read.
+double pid_cpu_seconds(int pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  // The command name in parentheses may hold spaces: fields count from its ')'.
+  const size_t close = text.rfind(')');
+  if (close == std::string::npos) return 0;
+  std::istringstream fields(text.substr(close + 2));
+  std::string f;
+  unsigned long long utime = 0, stime = 0;
+  for (int i = 3; i <= 15 && fields >> f; ++i) {
+    if (i == 14) utime = std::stoull(f);
+    if (i == 15) stime = std::stoull(f);
+  }
+  return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+/// A "VmRSS:" / "VmHWM:" line of /proc/PID/status, bytes; 0 if missing.
+uint64_t pid_status_bytes(int pid, const std::string& key) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind(key, 0) == 0) return std::stoull(line.substr(key.size())) * 1024;  // kB
+  return 0;
+}
+
+double servers_cpu(const std::vector<int>& pids) {
+  double sum = 0;
+  for (int pid : pids) sum += pid_cpu_seconds(pid);
+  return sum;
+}
+
+uint64_t servers_bytes(const std::vector<int>& pids, const std::string& key) {
+  uint64_t sum = 0;
+  for (int pid : pids) sum += pid_status_bytes(pid, key);
+  return sum;
 }
 
 double now_seconds() { return std::chrono::duration<double>(Clock::now() - origin()).count(); }
@@ -287,6 +329,16 @@ LevelResult run_level(Client& client, Workload& workload, const LevelSpec& spec)
   res.spec = spec;
   LevelState st(client, workload, spec);
   const double cpu_start = process_cpu_seconds();
+  const double server_cpu_start = servers_cpu(spec.server_pids);
+  std::atomic<bool> level_done{false};
+  std::jthread sampler;
+  if (!spec.server_pids.empty())
+    sampler = std::jthread([&] {
+      while (!level_done.load()) {
+        res.server_peak_rss = std::max(res.server_peak_rss, servers_bytes(spec.server_pids, "VmRSS:"));
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      }
+    });
   res.origin = now_seconds();
   res.measure_begin = st.measure_begin = res.origin + spec.warmup_seconds;
   st.end_time = spec.duration_seconds > 0 ? res.measure_begin + spec.duration_seconds
@@ -304,6 +356,12 @@ LevelResult run_level(Client& client, Workload& workload, const LevelSpec& spec)
   for (const Sample& s : res.samples)
     if (!s.warmup) res.measure_end = std::max(res.measure_end, s.start + s.latency);
   res.client_cpu_seconds = process_cpu_seconds() - cpu_start;
+  level_done = true;
+  if (sampler.joinable()) sampler.join();
+  if (!spec.server_pids.empty()) {
+    res.server_cpu_seconds = servers_cpu(spec.server_pids) - server_cpu_start;
+    res.server_vm_hwm = servers_bytes(spec.server_pids, "VmHWM:");
+  }
   res.late = st.late.load();
   res.cancelled_at_end = st.cancelled.load();
   res.first_messages = std::move(st.first_messages);

@@ -71,6 +71,8 @@ struct LevelSpec {
   bool verify = false;
   uint64_t seed = 1;
   std::string label;  ///< "c=4" or "r=20/s".
+  /// Local server processes to watch (CPU, memory), from /proc; may be empty.
+  std::vector<int> server_pids;
 };
 
 /// One job as it happened. Times in seconds since the run's origin.
@@ -100,6 +102,11 @@ struct LevelResult {
   std::vector<std::pair<absl::StatusCode, std::string>> first_messages;  ///< One message per error code.
   bool interrupted = false;     ///< Stopped early by SIGINT.
   double client_cpu_seconds = 0;  ///< User + system CPU of this process during the level.
+  /// With server_pids, summed over them: CPU during the level, the largest
+  /// resident set seen (sampled every 50 ms) and VmHWM (lifetime peak) at
+  /// its end. Bytes; zero when unknown.
+  double server_cpu_seconds = 0;
+  uint64_t server_peak_rss = 0, server_vm_hwm = 0;
 };
 
 /// Seconds since the run's origin (the first call of this).
