@@ -4,7 +4,8 @@
 # write byte-identical files to local mode for every field kind; mesh upload
 # and reuse by id; health; functions; errors keep their exit codes and the
 # server's messages; a token-protected and a TLS server; round_robin over
-# two replicas, with a killed replica's calls retried on the other; SIGTERM
+# two replicas, sharded jobs over them (--shards) writing the files of one
+# job, and a killed replica's calls retried on the other; SIGTERM
 # ends each server with exit 0.
 #
 # Usage: bash tests/remote_cli_test.sh BIN_DIR [TEST_DATA_DIR]
@@ -428,6 +429,58 @@ for i in 1 2 3 4; do
 done
 check "jobs over a list of two replicas succeed" test "$ok" -eq 1
 expect_ok "health over a list of two replicas" health --server "$R"
+
+# ---- Sharded jobs over the two replicas ------------------------------------------------------
+
+# The stats of a sharded job differ from one job's also in field_evaluations
+# (the shards both sample the edges they share) and e_avg (the shards' mean,
+# weighted by their points).
+unsharded() { untimed "$1" | grep -Ev '"(field_evaluations|e_avg)": '; }
+
+# sharded NAME ARGS...: extract --shards 3 over both replicas writes the
+# local run's polylines and picture byte for byte, and its stats.
+sharded() {
+  local name=$1
+  shift
+  local l="$TMP/$name.shard-local" r="$TMP/$name.sharded"
+  mkdir -p "$l" "$r"
+  if ! expect_ok "$name: extract locally" extract "$@" --out "$l/lines.obj" --stats "$l/stats.json" \
+    --png "$l/lines.png" --size 160x120 --quiet; then return; fi
+  if expect_ok "$name: extract --shards 3 over 2 replicas" extract "$@" --out "$r/lines.obj" \
+    --stats "$r/stats.json" --png "$r/lines.png" --size 160x120 --server "$R" --shards 3 --quiet; then
+    check "$name: sharded polylines identical" cmp -s "$l/lines.obj" "$r/lines.obj"
+    check "$name: sharded picture identical" cmp -s "$l/lines.png" "$r/lines.png"
+    check "$name: sharded stats identical but for timings" cmp -s <(unsharded "$l/stats.json") \
+      <(unsharded "$r/stats.json")
+  fi
+}
+sharded shard-expression --mesh "$SPHERE" --field '(x^2 + y^2 - 0.5)^3 - x^2*y^3 + z' --iso=-0.2,0,0.3
+sharded shard-at-vertices --mesh "$SPHERE" --field 'x*y + z' --iso=-0.4,0,0.4
+sharded shard-builtin --mesh "$SPHERE" --normalize --field torus --iso 2,3
+sharded shard-plm --mesh "$SPHERE" --field 'x*y + z' --iso 0.1 --method plm --plm-subdivisions 3
+sharded shard-vertex-values --mesh "$SPHERE" --field-vertex-values "$TMP/curved.txt" --iso 0.3,0.6
+sharded shard-geodesic --mesh "$SPHERE" --field-geodesic 0,100 --iso 0.5,1.2
+sharded shard-sdf --mesh "$SPHERE" --field-sdf "$TMP/ref.obj" --iso 0,0.1
+
+if expect_ok "extract --shards 4 prints where the shards ran" extract --mesh "$SPHERE" --field z \
+  --iso=-0.3,0.3 --out "$TMP/shards4.obj" --server "$R" --shards 4; then
+  check "summary: 4 shards on the 2 replicas" grep -Eq '^shards  4 on 2 replicas \(' "$TMP/stdout"
+  run extract --mesh "$SPHERE" --field z --iso=-0.3,0.3 --out "$TMP/shards4.local.obj" --quiet
+  check "--shards 4 = local" cmp -s "$TMP/shards4.obj" "$TMP/shards4.local.obj"
+fi
+expect_ok "--shards 1 runs locally" extract --mesh "$SPHERE" --field z --iso 0 --out "$TMP/s1.obj" \
+  --shards 1 --quiet
+expect_error "--shards 2 without --server" 2 "--shards.*--server" extract --mesh "$SPHERE" --field z \
+  --iso 0 --out "$TMP/x.obj" --shards 2
+expect_error "--shards 0" 2 "--shards" extract --mesh "$SPHERE" --field z --iso 0 --out "$TMP/x.obj" \
+  --server "$R" --shards 0
+expect_error "slice --shards 2" 2 "not sharded" slice --mesh "$SPHERE" --field z --iso 0 \
+  --out-dir "$TMP/x.slice" --server "$R" --shards 2
+expect_error "--shards 2 with --mesh-id" 2 "--shards.*--mesh" extract --mesh-id "$ID" --field z --iso 0 \
+  --out "$TMP/x.obj" --server "$R" --shards 2
+expect_error "--shards 2 with --upload" 2 "--upload" extract --mesh "$SPHERE" --upload --field z \
+  --iso 0 --out "$TMP/x.obj" --server "$R" --shards 2
+
 kill -KILL "$r1_PID"
 wait "$r1_PID" 2>/dev/null
 ok=1

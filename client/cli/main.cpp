@@ -159,6 +159,10 @@ constexpr const char* kExtractHelp =
     "  --tls-server-name N    Verify the server's certificate for name N.\n"
     "  --deadline SECONDS     Give up after this long (default: no limit).\n"
     "  --request-id ID        Tag the job in the server's logs (x-request-id).\n"
+    "  --shards N             extract: split the faces into N ranges that run as N\n"
+    "                         concurrent jobs, spread over the --server replicas, and\n"
+    "                         merge them; the output is the same as one job's\n"
+    "                         (default 1; N > 1 needs --mesh FILE, not with slice).\n"
     "  A progress bar is drawn on stderr when it is a terminal (not with --quiet).\n"
     "\n"
     "Flags take their value as '--flag value' or '--flag=value'.\n";
@@ -211,6 +215,7 @@ struct JobSpec {
   std::string tls_ca, tls_cert, tls_key, tls_server_name;
   double deadline = 0;     ///< Seconds; 0 = none.
   std::string request_id;
+  int shards = 1;          ///< Face-range shards run as concurrent jobs (extract --server).
   std::string service;     ///< health: the service to ask about.
   std::vector<std::string_view> seen;  ///< Every flag given, for the checks after parsing.
   bool given(std::string_view flag) const {
@@ -395,6 +400,8 @@ const std::vector<FlagDef>& extract_flags() {
       {"--quiet", false, [](JobSpec& s, std::string_view) { s.quiet = true; }},
       {"--mesh-id", true, [](JobSpec& s, std::string_view v) { s.mesh_id = v; }},
       {"--upload", false, [](JobSpec& s, std::string_view) { s.upload = true; }},
+      {"--shards", true,
+       [](JobSpec& s, std::string_view v) { s.shards = static_cast<int>(parse_integer("--shards", v, 1, 4096)); }},
   };
   static const std::vector<FlagDef> all = [] {
     std::vector<FlagDef> v = flags;
@@ -470,6 +477,13 @@ std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args,
   if (spec.given("--mesh") && spec.given("--mesh-id"))
     throw UsageError("--mesh and --mesh-id both give the mesh; use one");
   if (spec.upload && !spec.given("--mesh")) throw UsageError("--upload needs --mesh FILE");
+  if (spec.shards > 1) {
+    if (!remote) throw UsageError("--shards N needs --server: the shards run as jobs on servers");
+    if (slice) throw UsageError("--shards: the cut is not sharded; run slice without it");
+    if (!spec.given("--mesh")) throw UsageError("--shards N needs --mesh FILE: its faces are split");
+    if (spec.upload)
+      throw UsageError("--shards uploads the mesh to every replica itself; leave out --upload");
+  }
 
   for (auto [value_missing, name] : {std::pair{spec.mesh_path.empty() && spec.mesh_id.empty(),
                                                remote ? "--mesh FILE (or --mesh-id ID)" : "--mesh FILE"},
@@ -851,7 +865,7 @@ RemoteOutcome run_remote(const JobSpec& spec) {
                  spec.render.up == RenderOptions::Up::y};
   job.request_id = spec.request_id;
 
-  absl::StatusOr<JobResult> r = client->run(job, show);
+  absl::StatusOr<JobResult> r = spec.shards > 1 ? client->run_sharded(job, spec.shards, show) : client->run(job, show);
   bar.clear();
   if (!r.ok()) throw_remote(r.status(), spec.server);
   out.result = std::move(*r);
@@ -923,7 +937,31 @@ void print_remote_summary(const JobSpec& spec, const RemoteOutcome& job, const s
               static_cast<unsigned long long>(w.bytes_sent),
               static_cast<unsigned long long>(w.messages_received),
               static_cast<unsigned long long>(w.bytes_received), w.seconds_to_first_result,
-              w.attempts > 1 ? (", " + std::to_string(w.attempts) + " attempts").c_str() : "");
+              w.attempts > 1 && r.shards.empty() ? (", " + std::to_string(w.attempts) + " attempts").c_str() : "");
+  if (!r.shards.empty()) {
+    // Where the shards ran: each replica with its count, and the slowest.
+    std::vector<std::pair<std::string, int>> on;
+    double slowest = 0;
+    int calls = 0;
+    for (const ShardReport& s : r.shards) {
+      calls += s.attempts;
+      std::string peer = s.peer;
+      for (std::string_view scheme : {"ipv4:", "ipv6:"})
+        if (peer.rfind(scheme, 0) == 0) peer.erase(0, scheme.size());
+      auto it = std::find_if(on.begin(), on.end(), [&](const auto& p) { return p.first == peer; });
+      if (it == on.end())
+        on.push_back({peer, 1});
+      else
+        ++it->second;
+      slowest = std::max(slowest, s.seconds);
+    }
+    std::string where;
+    for (const auto& [peer, n] : on) where += (where.empty() ? "" : ", ") + peer + " x" + std::to_string(n);
+    const std::string retried =
+        calls > static_cast<int>(r.shards.size()) ? ", " + std::to_string(calls) + " calls with retries" : "";
+    std::printf("shards  %zu on %zu replica%s (%s)%s, slowest %.3f s\n", r.shards.size(), on.size(),
+                on.size() == 1 ? "" : "s", where.c_str(), retried.c_str(), slowest);
+  }
   if (size_t n = json_count(stats, "degenerate_faces")) std::printf("note    %zu zero-area faces skipped\n", n);
   if (size_t n = json_count(stats, "nan_points"))
     std::printf("note    f is NaN or infinite at %zu samples; %zu faces skipped\n", n,
