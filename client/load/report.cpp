@@ -145,6 +145,7 @@ LevelSummary summarize(const LevelResult& level, const Workload& workload) {
       continue;
     }
     ++s.ok;
+    if (x.peer >= 0) ++s.ok_by_peer[level.peers[static_cast<size_t>(x.peer)]];
     if (x.attempts > 1) ++s.retried;
     faces += x.faces;
     latency.push_back(x.latency);
@@ -265,6 +266,16 @@ void print_report(std::ostream& out, const RunInfo& info, const std::vector<Leve
             << "); not counted\n";
     }
   }
+  bool several_peers = false;
+  for (const LevelSummary& s : levels) several_peers = several_peers || s.ok_by_peer.size() > 1;
+  if (several_peers) {
+    out << "\nsuccessful jobs by server:\n";
+    for (const LevelSummary& s : levels) {
+      out << "  " << s.label;
+      for (const auto& [peer, n] : s.ok_by_peer) out << "  " << peer << " " << n;
+      out << "\n";
+    }
+  }
   bool per_entry = false;
   for (const LevelSummary& s : levels) per_entry = per_entry || !s.entries.empty();
   if (per_entry) {
@@ -347,6 +358,10 @@ std::string report_json(const RunInfo& info, const std::vector<LevelSummary>& le
     k = 0;
     for (const auto& [code, m] : s.error_messages) j << (k++ ? ", " : "") << json_string(code) << ": " << json_string(m);
     j << "},\n";
+    j << "      \"ok_by_peer\": {";
+    k = 0;
+    for (const auto& [peer, n] : s.ok_by_peer) j << (k++ ? ", " : "") << json_string(peer) << ": " << n;
+    j << "},\n";
     j << "      \"entries\": [";
     for (size_t e = 0; e < s.entries.size(); ++e)
       j << (e ? ", " : "") << "{\"label\": " << json_string(s.entries[e].label) << ", \"ok\": " << s.entries[e].ok
@@ -361,7 +376,7 @@ std::string report_json(const RunInfo& info, const std::vector<LevelSummary>& le
 std::string samples_csv(const std::vector<LevelResult>& levels, const Workload& workload) {
   std::ostringstream c;
   c << "level,entry,warmup,intended_s,start_s,latency_s,first_result_s,code,mismatch,attempts,faces,polylines,points,"
-       "bytes_sent,bytes_received\n";
+       "bytes_sent,bytes_received,peer\n";
   for (const LevelResult& l : levels)
     for (const Sample& s : l.samples) {
       std::string label = workload.entries()[s.entry].entry.label();
@@ -370,8 +385,8 @@ std::string samples_csv(const std::vector<LevelResult>& levels, const Workload& 
         << fmt("%.6f", s.start) << "," << fmt("%.6f", s.latency) << ","
         << (s.to_first_result >= 0 ? fmt("%.6f", s.to_first_result) : std::string()) << "," << code_name(s.code)
         << "," << (s.mismatch ? 1 : 0) << "," << s.attempts << "," << s.faces << "," << s.polylines << ","
-        << s.points << "," << s.bytes_sent << ","
-        << s.bytes_received << "\n";
+        << s.points << "," << s.bytes_sent << "," << s.bytes_received << ","
+        << (s.peer >= 0 ? l.peers[static_cast<size_t>(s.peer)] : std::string()) << "\n";
     }
   return c.str();
 }

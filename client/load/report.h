@@ -43,6 +43,7 @@ struct LevelSummary {
   uint64_t warmup_jobs = 0;
   std::map<std::string, uint64_t> errors_by_code;  ///< "RESOURCE_EXHAUSTED" -> n, "MISMATCH" -> n.
   std::map<std::string, std::string> error_messages;  ///< One server message per code.
+  std::map<std::string, uint64_t> ok_by_peer;  ///< Successful jobs per server that answered.
   double jobs_per_second = 0;  ///< Successful jobs / seconds.
   double faces_per_second = 0;
   double mb_sent_per_second = 0, mb_received_per_second = 0;  ///< MB = 10^6 bytes, wire stats.

@@ -164,6 +164,17 @@ struct LevelState {
   std::atomic<uint64_t> late{0}, cancelled{0};
   std::mutex messages_mutex;
   std::vector<std::pair<absl::StatusCode, std::string>> first_messages;
+  std::mutex peers_mutex;
+  std::vector<std::string> peers;
+
+  int32_t peer_index(const std::string& peer) {
+    if (peer.empty()) return -1;
+    std::lock_guard<std::mutex> lock(peers_mutex);
+    for (size_t i = 0; i < peers.size(); ++i)
+      if (peers[i] == peer) return static_cast<int32_t>(i);
+    peers.push_back(peer);
+    return static_cast<int32_t>(peers.size() - 1);
+  }
 
   LevelState(Client& c, Workload& w, const LevelSpec& s) : client(c), workload(w), spec(s) {
     for (size_t i = 0; i < w.entries().size(); ++i) requests.push_back(w.request(i));
@@ -184,6 +195,7 @@ struct LevelState {
       s.attempts = r->wire.attempts;
       s.bytes_sent = r->wire.bytes_sent;
       s.bytes_received = r->wire.bytes_received;
+      s.peer = peer_index(r->peer);
       s.polylines = r->num_polylines;
       s.points = r->points;
       if (r->wire.seconds_to_first_result > 0) s.to_first_result = r->wire.seconds_to_first_result;
@@ -365,6 +377,7 @@ LevelResult run_level(Client& client, Workload& workload, const LevelSpec& spec)
   res.late = st.late.load();
   res.cancelled_at_end = st.cancelled.load();
   res.first_messages = std::move(st.first_messages);
+  res.peers = std::move(st.peers);
   return res;
 }
 

@@ -88,6 +88,7 @@ struct Sample {
   int attempts = 0;
   uint64_t faces = 0, bytes_sent = 0, bytes_received = 0;
   uint64_t polylines = 0, points = 0;
+  int32_t peer = -1;  ///< Index into LevelResult::peers of the server that answered; -1 unknown.
 };
 
 struct LevelResult {
@@ -100,6 +101,7 @@ struct LevelResult {
   uint64_t late = 0;            ///< Open loop: measured jobs sent late.
   uint64_t cancelled_at_end = 0;  ///< Still running after the grace period, cancelled, not counted.
   std::vector<std::pair<absl::StatusCode, std::string>> first_messages;  ///< One message per error code.
+  std::vector<std::string> peers;  ///< Servers that answered ("ipv4:127.0.0.1:50051"), first seen first.
   bool interrupted = false;     ///< Stopped early by SIGINT.
   double client_cpu_seconds = 0;  ///< User + system CPU of this process during the level.
   /// With server_pids, summed over them: CPU during the level, the largest
