@@ -1,6 +1,7 @@
 #include "server/admission.h"
 
 #include <cmath>
+#include <cstdio>
 #include <string>
 
 #include "core/errors.h"
@@ -103,10 +104,17 @@ void check_header(const v1::JobHeader& h, uint64_t nv, uint64_t nf, const Limits
       if (!v1::Interpolation_IsValid(f.vertex_values().interpolation()))
         throw InvalidInput("field: vertex_values.interpolation is not a known value");
       break;
-    case v1::FieldDescription::kGrid:
-      if (!v1::Interpolation_IsValid(f.grid().interpolation()))
+    case v1::FieldDescription::kGrid: {
+      const v1::GridField& g = f.grid();
+      if (!v1::Interpolation_IsValid(g.interpolation()))
         throw InvalidInput("field: grid.interpolation is not a known value");
+      const double extent[3] = {g.spacing_x() * static_cast<double>(g.nx()), g.spacing_y() * static_cast<double>(g.ny()),
+                                g.spacing_z() * static_cast<double>(g.nz())};
+      for (double v : {g.origin_x(), g.origin_y(), g.origin_z(), extent[0], extent[1], extent[2]})
+        if (!std::isfinite(v) || std::abs(v) > kMaxCoordinate)
+          throw InvalidInput("field: the grid's origin or extent (spacing x samples) is not finite or beyond +-1e30");
       break;
+    }
     case v1::FieldDescription::kGeodesic:
       if (!v1::GeodesicField::Method_IsValid(f.geodesic().method()))
         throw InvalidInput("field: geodesic.method is not a known value");
@@ -146,6 +154,36 @@ void check_header(const v1::JobHeader& h, uint64_t nv, uint64_t nf, const Limits
       over_cap("the picture has " + std::to_string(w * ht) + " pixels", limits.max_picture_pixels,
                "max_picture_pixels");
   }
+}
+
+namespace {
+
+template <class Values>
+void check_values(const Values& values, uint64_t offset, const std::string& what, const char* array) {
+  for (int i = 0; i < values.size(); ++i) {
+    const double v = values.Get(i);
+    if (std::isfinite(v) && std::abs(v) > kMaxCoordinate) {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "%.6g", v);
+      throw InvalidInput(what + ": " + array + " of point " + std::to_string((offset + i) / 3) + " is " + buf +
+                         "; coordinates beyond +-1e30 are refused (the geometric predicates would overflow)");
+    }
+  }
+}
+
+}  // namespace
+
+void check_coordinates(const v1::MeshChunk& chunk, const std::string& what) {
+  if (chunk.array() != v1::MeshChunk::POSITIONS) return;
+  check_values(chunk.values_f64(), chunk.offset(), what, "POSITIONS");
+  check_values(chunk.values_f32(), chunk.offset(), what, "POSITIONS");
+}
+
+void check_coordinates(const v1::DataChunk& chunk, const std::string& what) {
+  if (chunk.array() == v1::DataChunk::REFERENCE_POSITIONS)
+    check_values(chunk.values(), chunk.offset(), what, "REFERENCE_POSITIONS");
+  else if (chunk.array() == v1::DataChunk::POINTS)
+    check_values(chunk.values(), chunk.offset(), what, "POINTS");
 }
 
 // ---- Admission --------------------------------------------------------------

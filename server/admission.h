@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <mutex>
+#include <string>
 
 #include "isoslice/v1/isoslice.pb.h"
 
@@ -40,6 +41,19 @@ size_t announced_mesh_bytes(const v1::MeshInfo& info);
 /// samples, unknown enum values, picture sizes out of range).
 void check_header(const v1::JobHeader& header, uint64_t num_vertices, uint64_t num_faces,
                   const Limits& limits);
+
+/// Largest coordinate magnitude the server accepts (mesh positions,
+/// reference meshes, point clouds, grid boxes). Beyond it, differences and
+/// products inside the geometric predicates overflow to infinity, and CGAL's
+/// exact fallback aborts the process (GMP raises SIGFPE on infinity).
+inline constexpr double kMaxCoordinate = 1e30;
+
+/// Throws InvalidInput naming the chunk and vertex if a POSITIONS chunk
+/// holds a coordinate beyond kMaxCoordinate (non-finite values are the
+/// assemblers' to report). `what` names the mesh ("mesh chunk 3").
+void check_coordinates(const v1::MeshChunk& chunk, const std::string& what);
+/// The same for REFERENCE_POSITIONS and POINTS data chunks.
+void check_coordinates(const v1::DataChunk& chunk, const std::string& what);
 
 /// Counts admitted jobs, uploads and their input bytes.
 class Admission {

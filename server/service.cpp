@@ -163,11 +163,13 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
         if (!req_->mesh)
           throw InvalidInput(where + ": a mesh chunk, but the header names cached mesh_id " +
                              req_->header.mesh_id() + " (send either mesh_id or mesh chunks, not both)");
+        check_coordinates(in.mesh(), where + " (mesh)");
         return req_->mesh->add(in.mesh());
       case v1::JobInput::kData:
         if (!req_) throw InvalidInput(where + ": the first message must be the job header, got a data chunk");
         if (req_->mesh && !req_->mesh->complete())
           throw InvalidInput(where + ": a data chunk before the mesh is complete (send every mesh chunk first)");
+        check_coordinates(in.data(), where + " (data)");
         return req_->data->add(in.data());
       default:
         throw InvalidInput(where + ": empty JobInput (set header, mesh or data)");
@@ -420,6 +422,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadInput> {
       }
       case v1::UploadInput::kMesh:
         if (!mesh_) throw InvalidInput(where + ": the first message must be the upload header, got a mesh chunk");
+        check_coordinates(in.mesh(), where + " (mesh)");
         return mesh_->add(in.mesh());
       default:
         throw InvalidInput(where + ": empty UploadInput (set header or mesh)");

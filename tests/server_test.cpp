@@ -8,6 +8,7 @@
 // loaded 2-core machine only makes the tests slower, not flaky.
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -25,6 +26,7 @@
 #include <future>
 #include <map>
 #include <memory>
+#include <random>
 #include <set>
 #include <sstream>
 #include <string>
@@ -66,6 +68,7 @@ class ServerProcess {
     log_ = dir_ + "/server.log";
     pid_ = fork();
     if (pid_ == 0) {
+      prctl(PR_SET_PDEATHSIG, SIGKILL);  // no orphaned servers if the test dies
       int fd = open(log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
       dup2(fd, 1);
       dup2(fd, 2);
@@ -890,6 +893,19 @@ std::vector<BadCase> bad_cases() {
     add("mesh incomplete", m, "incomplete");
   }
   {
+    // Finite but huge coordinates would overflow CGAL's predicates (whose
+    // exact fallback aborts on infinity): refused up front.
+    TriangleMesh bad = mesh;
+    bad.positions[3 * 21 + 1] = 8.9884656743115795e+307;
+    add("huge coordinate", job_messages(good, &bad), "POSITIONS of point 21 is 8.98847e+307");
+    FieldSpec spec;
+    spec.kind = FieldSpec::Kind::point_cloud_distance;
+    spec.points = std::vector<Vec3>{{0, 0, 0}, {1, 2e31, 0}};
+    v1::JobHeader h = good;
+    *h.mutable_field() = wire::field_description(spec);
+    add("huge point", job_messages(h, &mesh, &spec), "POINTS of point 1 is 2e+31");
+  }
+  {
     auto m = good_msgs();
     m[1].mutable_mesh()->set_offset(3);
     add("chunk out of order", m, "expected offset 0");
@@ -1012,6 +1028,94 @@ TEST(server, BadInputGetsItsCodeAndTheServerKeepsServing) {
   EXPECT_TRUE(server.wait_metric("isoslice_inflight_jobs", 0, 30s));
   EXPECT_TRUE(server.wait_metric("isoslice_inflight_bytes", 0, 30s));
   EXPECT_GE(server.metric("isoslice_jobs_total{code=\"INVALID_ARGUMENT\"}"), 20);
+}
+
+// Valid job streams with random damage (bytes of a message flipped,
+// messages dropped, repeated or swapped), fixed seed: every call must end
+// with a status that blames the input (never INTERNAL or a crash), and the
+// server must still serve a good job afterwards.
+TEST(server, RandomlyDamagedStreamsNeverCrashTheServer) {
+  ServerProcess server({"--max_samples=40", "--max_isovalues=16", "--max_picture_pixels=40000",
+                        "--max_inflight_bytes=20000000", "--max_faces=100000", "--max_vertices=100000"});
+  auto stub = server.stub();
+  const TriangleMesh mesh = make_icosphere(1);
+  std::vector<std::vector<v1::JobInput>> seeds;
+  seeds.push_back(job_messages(expression_header(mesh, "sin(3*x) + y*z", {-0.2, 0.3}), &mesh));
+  {
+    FieldSpec spec;
+    spec.kind = FieldSpec::Kind::vertex_values;
+    spec.vertex_values = std::vector<double>(mesh.num_vertices());
+    for (size_t v = 0; v < mesh.num_vertices(); ++v) (*spec.vertex_values)[v] = mesh.vertex(v).x;
+    v1::JobHeader h = expression_header(mesh, "", {0.1});
+    *h.mutable_field() = wire::field_description(spec);
+    h.mutable_outputs()->set_cut(true);
+    seeds.push_back(job_messages(h, &mesh, &spec));
+  }
+  {
+    v1::JobHeader h = expression_header(mesh, "", {0.4});
+    h.mutable_field()->mutable_geodesic()->add_source_vertices(3);
+    h.mutable_outputs()->set_picture(true);
+    h.mutable_outputs()->mutable_picture_options()->set_width(64);
+    h.mutable_outputs()->mutable_picture_options()->set_height(48);
+    seeds.push_back(job_messages(h, &mesh));
+  }
+  // ISOSLICE_STREAM_ROUNDS / ISOSLICE_STREAM_SEED run longer searches by hand.
+  const char* rounds_env = std::getenv("ISOSLICE_STREAM_ROUNDS");
+  const char* seed_env = std::getenv("ISOSLICE_STREAM_SEED");
+  const int rounds = rounds_env ? std::atoi(rounds_env) : 240;
+  std::mt19937 rng(seed_env ? std::atoi(seed_env) : 12345);
+  std::map<grpc::StatusCode, int> codes;
+  for (int round = 0; round < rounds; ++round) {
+    std::vector<v1::JobInput> msgs = seeds[round % seeds.size()];
+    const int damage = 1 + static_cast<int>(rng() % 3);
+    for (int d = 0; d < damage && !msgs.empty(); ++d) {
+      const size_t i = rng() % msgs.size();
+      switch (rng() % 4) {
+        case 0:
+        case 1: {  // flip a few bytes of one message; keep it if it still parses
+          std::string bytes = msgs[i].SerializeAsString();
+          if (bytes.empty()) break;
+          for (int k = 0; k < 1 + static_cast<int>(rng() % 4); ++k)
+            bytes[rng() % bytes.size()] ^= static_cast<char>(1 + rng() % 255);
+          v1::JobInput m;
+          if (m.ParseFromString(bytes)) msgs[i] = m;
+          break;
+        }
+        case 2: msgs.erase(msgs.begin() + i); break;
+        default: msgs.insert(msgs.begin() + rng() % (msgs.size() + 1), msgs[i]); break;
+      }
+    }
+    JobReply r = run_job(*stub, msgs, 60s);
+    ++codes[r.status.error_code()];
+    EXPECT_TRUE(r.status.ok() || r.status.error_code() == grpc::StatusCode::INVALID_ARGUMENT ||
+                r.status.error_code() == grpc::StatusCode::NOT_FOUND ||
+                r.status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED)
+        << "round " << round << ": " << r.status.error_code() << " " << r.status.error_message() << "\n"
+        << server.log().substr(server.log().size() > 3000 ? server.log().size() - 3000 : 0);
+    if (r.status.error_code() == grpc::StatusCode::UNAVAILABLE) {
+      // The first request of this round the server did not answer:
+      std::string dump;
+      for (const v1::JobInput& m : msgs) dump += m.ShortDebugString().substr(0, 600) + "\n";
+      // The stream, for replaying: each message as a 4-byte length and its bytes.
+      const std::string path = ::testing::TempDir() + "isoslice-stream-" + std::to_string(round) + ".bin";
+      std::ofstream out(path, std::ios::binary);
+      for (const v1::JobInput& m : msgs) {
+        const std::string bytes = m.SerializeAsString();
+        const uint32_t n = static_cast<uint32_t>(bytes.size());
+        out.write(reinterpret_cast<const char*>(&n), 4);
+        out << bytes;
+      }
+      ADD_FAILURE() << "the server went away on round " << round << " (stream in " << path << ") with:\n" << dump;
+      break;
+    }
+    EXPECT_EQ(r.status.ok(), r.has_summary) << "round " << round;
+  }
+  EXPECT_GT(codes[grpc::StatusCode::OK], 0);
+  EXPECT_GT(codes[grpc::StatusCode::INVALID_ARGUMENT], 0);
+  JobReply ok = run_job(*stub, seeds[0]);
+  EXPECT_TRUE(ok.status.ok()) << ok.status.error_message() << "\n" << server.log();
+  EXPECT_TRUE(server.wait_metric("isoslice_inflight_jobs", 0, 30s));
+  EXPECT_TRUE(server.wait_metric("isoslice_inflight_bytes", 0, 30s));
 }
 
 TEST(server, BadUploadsAreRefused) {
