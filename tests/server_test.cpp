@@ -1063,6 +1063,26 @@ TEST(server, RandomlyDamagedStreamsNeverCrashTheServer) {
   const char* rounds_env = std::getenv("ISOSLICE_STREAM_ROUNDS");
   const char* seed_env = std::getenv("ISOSLICE_STREAM_SEED");
   const int rounds = rounds_env ? std::atoi(rounds_env) : 240;
+  for (int kind = 0; kind < 3; ++kind) {
+    FieldSpec spec;
+    if (kind == 0) {
+      spec.kind = FieldSpec::Kind::mesh_distance;
+      spec.reference_mesh = make_torus(0.6, 0.2, 8, 6);
+    } else if (kind == 1) {
+      spec.kind = FieldSpec::Kind::point_cloud_distance;
+      spec.points = std::vector<Vec3>{{0, 0, 1}, {0.5, 0.2, 0}, {-0.3, -0.8, 0.1}};
+    } else {
+      spec.kind = FieldSpec::Kind::grid;
+      Grid3 g;
+      g.origin = {-1, -1, -1};
+      g.dims = {3, 3, 3};
+      for (int i = 0; i < 27; ++i) g.values.push_back(static_cast<float>(i % 5) - 2.0f);
+      spec.grid = g;
+    }
+    v1::JobHeader h = expression_header(mesh, "", {0.3});
+    *h.mutable_field() = wire::field_description(spec);
+    seeds.push_back(job_messages(h, &mesh, &spec));
+  }
   std::mt19937 rng(seed_env ? std::atoi(seed_env) : 12345);
   std::map<grpc::StatusCode, int> codes;
   for (int round = 0; round < rounds; ++round) {
