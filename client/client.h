@@ -282,8 +282,9 @@ class Client {
   ///
   /// The result: stats are the merge's (counts summed over the shards, e_max
   /// and distance_bound the maxima, e_avg the shards' mean weighted by their
-  /// points, times the slowest shard's; field_evaluations counts the edges two
-  /// shards share twice), stats_json is core's stats_json of them; wire sums
+  /// points, times the slowest shard's; field_evaluations adds up the shards'
+  /// work: each samples every vertex, and both sample the edges two shards
+  /// share), stats_json is core's stats_json of them; wire sums
   /// every call, upload included; shards reports each shard. shards == 1 is
   /// run(job). INVALID_ARGUMENT for shards < 1, and with shards > 1 for
   /// want_cut or want_picture (the cut and the picture need the whole

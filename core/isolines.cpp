@@ -452,7 +452,11 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
     edge_nan[ed] |= !std::isfinite(ex.value[edg.v0]) || !std::isfinite(ex.value[edg.v1]);
   }
   nan_points = nan_count.load();
-  ex.evaluations += ex.nv + ne * n;
+  // A shard samples only its own edges.
+  size_t sampled_edges = ne;
+  if (!ex.edge_in_range.empty())
+    sampled_edges = static_cast<size_t>(std::count(ex.edge_in_range.begin(), ex.edge_in_range.end(), 1));
+  ex.evaluations += ex.nv + sampled_edges * n;
 
   // Active edges: those of faces whose range holds an isovalue. PLM keeps
   // every edge, since its interior grid can hold loops the edges miss.
