@@ -16,6 +16,7 @@
 #include <mutex>
 #include <random>
 #include <sstream>
+#include <system_error>
 #include <thread>
 #include <utility>
 
@@ -705,6 +706,17 @@ std::string field_label(const FieldSpec& f) {
   }
 }
 
+// f(i) on a new thread, or here if no thread can be made (nothing may
+// escape the library).
+template <class F>
+void spawn_or_run(std::vector<std::thread>& threads, F& f, size_t i) {
+  try {
+    threads.emplace_back(f, i);
+  } catch (const std::system_error&) {
+    f(i);
+  }
+}
+
 // Order of the server's phases, for "the shard furthest behind".
 int phase_rank(std::string_view phase) {
   static constexpr std::string_view kOrder[] = {"upload", "sampling", "crossings", "power_diagram",
@@ -779,7 +791,7 @@ absl::StatusOr<JobResult> Client::run_sharded(const JobRequest& job, int shards,
       ups[i] = one.upload_mesh(*job.mesh, job.mesh_name, forward);
     };
     std::vector<std::thread> threads;
-    for (size_t i = 1; i < n; ++i) threads.emplace_back(upload_one, i);
+    for (size_t i = 1; i < n; ++i) spawn_or_run(threads, upload_one, i);
     upload_one(0);
     for (std::thread& t : threads) t.join();
     for (const absl::StatusOr<UploadResult>& up : ups)
@@ -889,7 +901,7 @@ absl::StatusOr<JobResult> Client::run_sharded(const JobRequest& job, int shards,
   };
   {
     std::vector<std::thread> threads;
-    for (size_t k = 1; k < k_shards; ++k) threads.emplace_back(run_shard, k);
+    for (size_t k = 1; k < k_shards; ++k) spawn_or_run(threads, run_shard, k);
     run_shard(0);
     for (std::thread& t : threads) t.join();
   }
