@@ -233,7 +233,6 @@ void Admission::release(const Ticket& t) {
   std::lock_guard<std::mutex> lock(mutex_);
   (t.job_ ? jobs_ : uploads_) -= 1;
   bytes_ -= t.bytes_;
-  if (jobs_ == 0 && uploads_ == 0) idle_cv_.notify_all();
 }
 
 void Admission::start_draining() {
@@ -244,11 +243,6 @@ void Admission::start_draining() {
 bool Admission::draining() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return draining_;
-}
-
-bool Admission::wait_idle(std::chrono::steady_clock::time_point deadline) {
-  std::unique_lock<std::mutex> lock(mutex_);
-  return idle_cv_.wait_until(lock, deadline, [&] { return jobs_ == 0 && uploads_ == 0; });
 }
 
 size_t Admission::jobs() const {

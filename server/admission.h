@@ -3,8 +3,6 @@
 // announces, before any data), plus the per-request caps.
 #pragma once
 
-#include <chrono>
-#include <condition_variable>
 #include <cstddef>
 #include <cstdint>
 #include <mutex>
@@ -88,9 +86,6 @@ class Admission {
   void start_draining();
   bool draining() const;
 
-  /// Waits until nothing is admitted or `deadline` passes; true if idle.
-  bool wait_idle(std::chrono::steady_clock::time_point deadline);
-
   size_t jobs() const;
   size_t uploads() const;
   size_t bytes() const;
@@ -100,7 +95,6 @@ class Admission {
   void release(const Ticket& t);
   const size_t max_jobs_, max_bytes_;
   mutable std::mutex mutex_;
-  std::condition_variable idle_cv_;
   size_t jobs_ = 0, uploads_ = 0, bytes_ = 0;
   bool draining_ = false;
 };

@@ -107,6 +107,10 @@ struct Signals {
       cv.notify_all();
     }
   }
+  int last_signal() {
+    std::lock_guard<std::mutex> lock(mutex);
+    return last;
+  }
   int wait_for(int n, std::chrono::steady_clock::time_point deadline) {
     std::unique_lock<std::mutex> lock(mutex);
     cv.wait_until(lock, deadline, [&] { return count >= n; });
@@ -232,21 +236,23 @@ int run() {
 
   signals.wait_for(1, std::chrono::steady_clock::time_point::max());
   const auto drain = std::chrono::seconds(absl::GetFlag(FLAGS_drain_seconds));
-  spdlog::info("msg=draining signal={} inflight_jobs={} drain_seconds={}", signals.last, admission.jobs(),
+  spdlog::info("msg=draining signal={} live_calls={} drain_seconds={}", signals.last_signal(), service.live_calls(),
                drain.count());
   admission.start_draining();
   health->SetServingStatus("", false);
   health->SetServingStatus(kServiceName, false);
+  // Wait for every isoslice call to end: jobs that compute, jobs still
+  // receiving input, and finished ones still sending their last messages.
   const auto deadline = std::chrono::steady_clock::now() + drain;
-  bool idle = false;
-  while (!idle && std::chrono::steady_clock::now() < deadline) {
-    idle = admission.wait_idle(std::min(deadline, std::chrono::steady_clock::now() + std::chrono::milliseconds(100)));
-    if (signals.wait_for(2, std::chrono::steady_clock::now()) >= 2) break;  // asked twice: stop now
+  while (service.live_calls() > 0 && std::chrono::steady_clock::now() < deadline) {
+    const auto tick = std::min(deadline, std::chrono::steady_clock::now() + std::chrono::milliseconds(50));
+    if (signals.wait_for(2, tick) >= 2) break;  // asked twice: stop now
   }
-  if (!idle)
-    spdlog::warn("msg=drain_incomplete inflight_jobs={} (cancelling them)", admission.jobs());
-  // Cancels what is still running; the reactors finish, core stops between batches.
-  server->Shutdown(std::chrono::system_clock::now());
+  const bool idle = service.live_calls() == 0;
+  if (!idle) spdlog::warn("msg=drain_incomplete live_calls={} (cancelling them)", service.live_calls());
+  // Whatever still runs is cancelled after a second (its reactor finishes,
+  // core stops between batches); the transport gets that long to flush.
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
   server->Wait();
   if (http) http->stop();
   spdlog::info("msg=stopped");

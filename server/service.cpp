@@ -114,6 +114,7 @@ class RunState final : public JobSink {
 class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOutput> {
  public:
   RunReactor(IsosliceService& svc, grpc::CallbackServerContext* ctx) : svc_(svc), ctx_(ctx) {
+    svc.live_call_count().fetch_add(1);
     std::string id = request_id(ctx);
     ctx->AddInitialMetadata("x-request-id", id);
     state_ = std::make_shared<RunState>(svc, this, std::move(id), ctx->peer());
@@ -149,7 +150,11 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
     state_->on_cancel(ctx_->deadline() <= std::chrono::system_clock::now() + std::chrono::milliseconds(250));
   }
 
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    IsosliceService& svc = svc_;
+    delete this;  // the state (and its log line) may outlive this, with the driver
+    svc.live_call_count().fetch_sub(1);
+  }
 
  private:
   void handle(const v1::JobInput& in) {
@@ -356,6 +361,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadInput> {
  public:
   UploadReactor(IsosliceService& svc, grpc::CallbackServerContext* ctx, v1::UploadReply* reply)
       : svc_(svc), ctx_(ctx), reply_(reply), request_id_(request_id(ctx)), peer_(ctx->peer()) {
+    svc.live_call_count().fetch_add(1);
     ctx->AddInitialMetadata("x-request-id", request_id_);
     if (!svc.authorized(ctx)) {
       finish(unauthenticated());
@@ -388,7 +394,9 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadInput> {
         "seconds={:.3f} code={} message={}",
         quoted(request_id_), quoted(peer_), quoted(name_), faces_, vertices_, bytes_in_,
         reply_->bytes(), seconds_since(start_), code_name(code), quoted(status_.error_message()));
+    IsosliceService& svc = svc_;
     delete this;
+    svc.live_call_count().fetch_sub(1);
   }
 
  private:

@@ -79,6 +79,9 @@ class IsosliceService final : public v1::Isoslice::CallbackService {
   TaskThreads& uploads() { return uploads_; }
   std::atomic<int64_t>& computing() { return computing_; }
   std::atomic<int64_t>& running_jobs() { return running_jobs_; }
+  /// Run and UploadMesh calls not yet done (OnDone), for the drain.
+  int64_t live_calls() const { return live_calls_.load(); }
+  std::atomic<int64_t>& live_call_count() { return live_calls_; }
   /// The call carries the bearer token (or none is required).
   bool authorized(const grpc::CallbackServerContext* ctx) const;
 
@@ -88,7 +91,7 @@ class IsosliceService final : public v1::Isoslice::CallbackService {
   Admission& admission_;
   MeshCache& cache_;
   Metrics& metrics_;
-  std::atomic<int64_t> computing_{0}, running_jobs_{0};
+  std::atomic<int64_t> computing_{0}, running_jobs_{0}, live_calls_{0};
   TaskThreads drivers_;
   TaskThreads uploads_;  // validation, hashing and caching of uploaded meshes
 };

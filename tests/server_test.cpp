@@ -1375,8 +1375,8 @@ TEST(server, SigtermDrainsInFlightJobsThenExitsZero) {
 
   JobReply a = sending.finish();
   JobReply b = computing.finish();
-  EXPECT_TRUE(a.status.ok()) << a.status.error_message();
-  EXPECT_TRUE(b.status.ok()) << b.status.error_message();
+  EXPECT_TRUE(a.status.ok()) << a.status.error_message() << "\n" << server.log();
+  EXPECT_TRUE(b.status.ok()) << b.status.error_message() << "\n" << server.log();
   EXPECT_TRUE(a.has_summary && b.has_summary);
   expect_same_polylines(a.polylines, b.polylines);
   EXPECT_EQ(server.wait_exit(60s), 0) << server.log();
