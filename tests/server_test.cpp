@@ -413,6 +413,15 @@ TEST(server, ExtractGivesCorePolylinesBitForBit) {
   EXPECT_EQ(r.summary.points(), local.stats.points);
   EXPECT_EQ(r.summary.crossed_faces(), local.stats.crossed_faces);
   EXPECT_EQ(r.summary.e_max(), local.stats.e_max);
+  // The typed copy of the stats.
+  const v1::ExtractionStats& ts = r.summary.stats();
+  EXPECT_EQ(ts.faces(), local.stats.faces);
+  EXPECT_EQ(ts.edges(), local.stats.edges);
+  EXPECT_EQ(ts.crossings(), local.stats.crossings);
+  EXPECT_EQ(ts.points(), local.stats.points);
+  EXPECT_EQ(ts.field_evaluations(), local.stats.field_evaluations);
+  EXPECT_EQ(ts.e_avg(), local.stats.e_avg);
+  EXPECT_EQ(ts.distance_bound(), local.stats.distance_bound);
   EXPECT_FALSE(r.request_id.empty());
   EXPECT_EQ(r.summary.request_id(), r.request_id);
 
