@@ -376,7 +376,9 @@ void count(uint64_t& messages, uint64_t& bytes, const Message& m) {
   bytes += m.ByteSizeLong() + 5;
 }
 
-bool finite(double x, double y, double z) { return std::isfinite(x) && std::isfinite(y) && std::isfinite(z); }
+bool finite(double x, double y, double z) {
+  return std::isfinite(x) && std::isfinite(y) && std::isfinite(z);
+}
 
 // A PieceChunk into `r` (isoslice.proto): every crossing comes before every
 // piece, and pieces name crossings by index counted from the first.
@@ -385,7 +387,8 @@ void append_pieces(const v1::PieceChunk& c, size_t num_isovalues, JobResult& r) 
     throw InvalidInput(cat("piece chunk: crossing after ", r.pieces.size(), " pieces"));
   for (const v1::CrossingMessage& m : c.crossings()) {
     if (m.iso() >= num_isovalues)
-      throw InvalidInput(cat("crossing ", r.crossings.size(), ": isovalue ", m.iso(), " of ", num_isovalues));
+      throw InvalidInput(
+          cat("crossing ", r.crossings.size(), ": isovalue ", m.iso(), " of ", num_isovalues));
     if (!finite(m.x(), m.y(), m.z()) || !std::isfinite(m.t()))
       throw InvalidInput(cat("crossing ", r.crossings.size(), ": non-finite coordinates"));
     r.crossings.push_back({{m.x(), m.y(), m.z()}, m.edge(), m.vertex(), m.t()});
@@ -393,11 +396,14 @@ void append_pieces(const v1::PieceChunk& c, size_t num_isovalues, JobResult& r) 
   }
   for (const v1::PieceMessage& m : c.pieces()) {
     const size_t i = r.pieces.size();
-    if (m.iso() >= num_isovalues) throw InvalidInput(cat("piece ", i, ": isovalue ", m.iso(), " of ", num_isovalues));
+    if (m.iso() >= num_isovalues)
+      throw InvalidInput(cat("piece ", i, ": isovalue ", m.iso(), " of ", num_isovalues));
     const bool loop = m.begin() == kNoFace && m.end() == kNoFace;
     if (!loop && (m.begin() >= r.crossings.size() || m.end() >= r.crossings.size()))
-      throw InvalidInput(cat("piece ", i, ": crossings ", m.begin(), ", ", m.end(), " of ", r.crossings.size()));
-    if (m.interior_size() % 3 != 0) throw InvalidInput(cat("piece ", i, ": interior not in x, y, z threes"));
+      throw InvalidInput(
+          cat("piece ", i, ": crossings ", m.begin(), ", ", m.end(), " of ", r.crossings.size()));
+    if (m.interior_size() % 3 != 0)
+      throw InvalidInput(cat("piece ", i, ": interior not in x, y, z threes"));
     CurvePiece p;
     p.face = m.face();
     p.iso = m.iso();
@@ -476,7 +482,8 @@ absl::StatusOr<JobResult> Client::run(const JobRequest& job, const ProgressCallb
   return run_attempts(job, progress, std::move(stop), nullptr);
 }
 
-absl::StatusOr<JobResult> Client::run_attempts(const JobRequest& job, const ProgressCallback& progress,
+absl::StatusOr<JobResult> Client::run_attempts(const JobRequest& job,
+                                               const ProgressCallback& progress,
                                                std::stop_token stop, const ShardCall* shard) {
   if (!status_.ok()) return status_;
   const std::string& mesh_id = shard ? shard->mesh_id : job.mesh_id;
@@ -664,7 +671,8 @@ absl::StatusOr<JobResult> Client::run_attempts(const JobRequest& job, const Prog
     if (stop.stop_requested()) return absl::CancelledError("cancelled by the caller");
     // Results that arrived before a failure are dropped with `result`: the
     // caller only ever gets a complete one, so a retry is safe at any point.
-    if (!policy.retry(status, attempt, impl_->uniform(), stop)) return with_attempts(status, attempt);
+    if (!policy.retry(status, attempt, impl_->uniform(), stop))
+      return with_attempts(status, attempt);
   }
 }
 
@@ -682,7 +690,8 @@ std::vector<std::string> replica_addresses(const std::string& target) {
   std::vector<std::string> out;
   for (size_t start = 0; !list.empty();) {
     const size_t comma = list.find(',', start);
-    out.push_back(list.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+    out.push_back(
+        list.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
     if (comma == std::string::npos) break;
     start = comma + 1;
   }
@@ -700,9 +709,12 @@ void add_wire(WireStats& a, const WireStats& b) {
 // The field as the stats' "field" key records it (the server's label).
 std::string field_label(const FieldSpec& f) {
   switch (f.kind) {
-    case FieldSpec::Kind::expression: return f.expression;
-    case FieldSpec::Kind::geodesic: return f.sources;
-    default: return f.path;
+    case FieldSpec::Kind::expression:
+      return f.expression;
+    case FieldSpec::Kind::geodesic:
+      return f.sources;
+    default:
+      return f.path;
   }
 }
 
@@ -719,8 +731,8 @@ void spawn_or_run(std::vector<std::thread>& threads, F& f, size_t i) {
 
 // Order of the server's phases, for "the shard furthest behind".
 int phase_rank(std::string_view phase) {
-  static constexpr std::string_view kOrder[] = {"upload", "sampling", "crossings", "power_diagram",
-                                                "refinement", "chaining"};
+  static constexpr std::string_view kOrder[] = {"upload",        "sampling",   "crossings",
+                                                "power_diagram", "refinement", "chaining"};
   for (size_t i = 0; i < std::size(kOrder); ++i)
     if (phase == kOrder[i]) return static_cast<int>(i);
   return static_cast<int>(std::size(kOrder));
@@ -736,24 +748,30 @@ bool job_cap_refusal(const absl::Status& s) {
 
 }  // namespace
 
-absl::StatusOr<JobResult> Client::run_sharded(const JobRequest& job, int shards, const ProgressCallback& progress,
+absl::StatusOr<JobResult> Client::run_sharded(const JobRequest& job, int shards,
+                                              const ProgressCallback& progress,
                                               std::stop_token stop) {
   if (!status_.ok()) return status_;
   if (shards < 1) return absl::InvalidArgumentError(cat("shards: ", shards, " is not >= 1"));
   if (shards == 1) return run(job, progress, std::move(stop));
   if (job.want_cut)
-    return absl::InvalidArgumentError("the cut is not sharded: run a job with want_cut unsharded (shards = 1)");
+    return absl::InvalidArgumentError(
+        "the cut is not sharded: run a job with want_cut unsharded (shards = 1)");
   if (job.want_picture)
     return absl::InvalidArgumentError(
-        "the picture is not sharded: run a job with want_picture unsharded (shards = 1), or draw the merged "
+        "the picture is not sharded: run a job with want_picture unsharded (shards = 1), or draw "
+        "the merged "
         "polylines");
-  if (!job.mesh) return absl::InvalidArgumentError("a sharded job needs job.mesh: its faces are what is split");
+  if (!job.mesh)
+    return absl::InvalidArgumentError("a sharded job needs job.mesh: its faces are what is split");
   if (job.face_begin != 0 || job.face_end != 0)
-    return absl::InvalidArgumentError("a sharded job splits the whole mesh; leave face_begin and face_end at 0");
+    return absl::InvalidArgumentError(
+        "a sharded job splits the whole mesh; leave face_begin and face_end at 0");
   const Clock::time_point t0 = Clock::now();
   std::optional<Clock::time_point> deadline;
   if (opts_.deadline_seconds > 0)
-    deadline = t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(opts_.deadline_seconds));
+    deadline = t0 + std::chrono::duration_cast<Clock::duration>(
+                        std::chrono::duration<double>(opts_.deadline_seconds));
   // Connect every subchannel while the mesh uploads, so that round_robin has
   // them all once the shards start.
   impl_->channel->GetState(/*try_to_connect=*/true);
@@ -806,7 +824,8 @@ absl::StatusOr<JobResult> Client::run_sharded(const JobRequest& job, int shards,
   const double seconds_upload = seconds_between(t0, Clock::now());
 
   // The shards, one thread each. The first failure cancels the rest.
-  const std::vector<std::pair<size_t, size_t>> ranges = shard_face_ranges(job.mesh->num_faces(), shards);
+  const std::vector<std::pair<size_t, size_t>> ranges =
+      shard_face_ranges(job.mesh->num_faces(), shards);
   const size_t k_shards = ranges.size();
   std::vector<std::optional<absl::StatusOr<JobResult>>> results(k_shards);
   std::vector<ShardReport> reports(k_shards);
@@ -846,7 +865,10 @@ absl::StatusOr<JobResult> Client::run_sharded(const JobRequest& job, int shards,
     call.request_id = job.request_id.empty() ? std::string() : cat(job.request_id, "/", k);
     call.deadline = deadline;
     ProgressCallback forward;
-    if (progress) forward = [&, k](std::string_view phase, uint64_t done, uint64_t total) { report(k, phase, done, total); };
+    if (progress)
+      forward = [&, k](std::string_view phase, uint64_t done, uint64_t total) {
+        report(k, phase, done, total);
+      };
     absl::StatusOr<JobResult> r = absl::UnknownError("not run");
     int attempts = 0, refusals = 0;
     for (;;) {
@@ -867,11 +889,13 @@ absl::StatusOr<JobResult> Client::run_sharded(const JobRequest& job, int shards,
       std::unique_lock<std::mutex> lock(mutex);
       const bool others = running > 1;
       if (!others && ++refusals >= opts_.max_attempts) break;
-      auto until = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
-                                      retry_delay_seconds(opts_, std::min(refusals + 1, 30), impl_->uniform())));
+      auto until = Clock::now() +
+                   std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+                       retry_delay_seconds(opts_, std::min(refusals + 1, 30), impl_->uniform())));
       if (deadline && until >= *deadline) break;
       const size_t before = running;
-      shard_ended.wait_until(lock, until, [&] { return running != before || cancel.stop_requested(); });
+      shard_ended.wait_until(lock, until,
+                             [&] { return running != before || cancel.stop_requested(); });
       if (cancel.stop_requested()) break;
     }
     ShardReport& rep = reports[k];
@@ -887,8 +911,9 @@ absl::StatusOr<JobResult> Client::run_sharded(const JobRequest& job, int shards,
     {
       std::lock_guard<std::mutex> lock(mutex);
       if (!r.ok() && first_error.ok() && !stop.stop_requested())
-        first_error = absl::Status(r.status().code(), cat("shard ", k, " (faces ", call.face_begin, "..",
-                                                          call.face_end, "): ", r.status().message()));
+        first_error =
+            absl::Status(r.status().code(), cat("shard ", k, " (faces ", call.face_begin, "..",
+                                                call.face_end, "): ", r.status().message()));
       --running;
       results[k] = std::move(r);
     }

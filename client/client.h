@@ -160,10 +160,10 @@ struct WireStats {
 /// One shard of a run_sharded job: where it ran and what it cost.
 struct ShardReport {
   uint64_t face_begin = 0, face_end = 0;  ///< Its face range.
-  std::string peer{};        ///< The replica that answered ("ipv4:127.0.0.1:50051").
+  std::string peer{};                     ///< The replica that answered ("ipv4:127.0.0.1:50051").
   std::string request_id{};
-  int attempts = 0;          ///< Calls made, retries included.
-  double seconds = 0;        ///< Wall time of the shard's calls.
+  int attempts = 0;               ///< Calls made, retries included.
+  double seconds = 0;             ///< Wall time of the shard's calls.
   double seconds_extraction = 0;  ///< Server compute time.
 };
 

@@ -163,7 +163,8 @@ void fill_stats(const IsolineStats& st, v1::ExtractionStats& m) {
   m.set_unconverged_points(st.unconverged_points);
   m.set_nan_points(st.nan_points);
   m.set_nan_faces_total(st.nan_faces.size());
-  for (size_t i = 0; i < st.nan_faces.size() && i < kStatsMaxNanFaces; ++i) m.add_nan_faces(st.nan_faces[i]);
+  for (size_t i = 0; i < st.nan_faces.size() && i < kStatsMaxNanFaces; ++i)
+    m.add_nan_faces(st.nan_faces[i]);
   m.set_field_evaluations(st.field_evaluations);
   m.set_threads(st.threads);
   m.set_e_avg(st.e_avg);

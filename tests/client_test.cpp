@@ -470,8 +470,8 @@ void expect_same_raw_result(const JobResult& r, const IsolineResult& local) {
   ASSERT_EQ(r.pieces.size(), local.pieces.size());
   for (size_t i = 0; i < r.pieces.size(); ++i) {
     const CurvePiece &a = r.pieces[i], &b = local.pieces[i];
-    EXPECT_TRUE(a.face == b.face && a.iso == b.iso && a.begin == b.begin && a.end == b.end && a.edge == b.edge &&
-                a.interior == b.interior)
+    EXPECT_TRUE(a.face == b.face && a.iso == b.iso && a.begin == b.begin && a.end == b.end &&
+                a.edge == b.edge && a.interior == b.interior)
         << "piece " << i;
   }
 }
@@ -503,7 +503,8 @@ TEST(ClientServer, PiecesAndTypedStatsComeBackWhenAsked) {
   job.want_pieces = true;
   absl::StatusOr<JobResult> r = client.run(job);
   ASSERT_TRUE(r.ok()) << r.status();
-  IsolineResult local = extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
+  IsolineResult local =
+      extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
   expect_same_polylines(r->polylines, local.polylines);
   expect_same_raw_result(*r, local);
   EXPECT_EQ(r->stats.faces, local.stats.faces);
@@ -515,7 +516,11 @@ TEST(ClientServer, PiecesAndTypedStatsComeBackWhenAsked) {
   EXPECT_GT(r->stats.seconds.total, 0);
   EXPECT_FALSE(r->peer.empty());
   // stats_json, rebuilt from the typed stats, is the server's but for timings.
-  StatsInfo info{"icosphere", job.field.expression, r->field_description, IsolineMethod::power, 10, 1, 0, false};
+  StatsInfo info;
+  info.mesh = "icosphere";
+  info.field = job.field.expression;
+  info.field_description = r->field_description;
+  info.samples = 10;
   IsolineResult typed;
   typed.isovalues = job.isovalues;
   typed.polylines = r->polylines;
@@ -531,7 +536,8 @@ TEST(ClientServer, PiecesAndTypedStatsComeBackWhenAsked) {
 /// A sharded job's checks: polylines bit-identical to one job on the
 /// replicas and to in-process extraction, crossings and pieces identical to
 /// in-process, and the same stats but for timings.
-void check_sharded(Client& client, const TriangleMesh& mesh, JobRequest job, const std::string& what) {
+void check_sharded(Client& client, const TriangleMesh& mesh, JobRequest job,
+                   const std::string& what) {
   SCOPED_TRACE(what);
   const IsolineResult local =
       extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
@@ -543,11 +549,12 @@ void check_sharded(Client& client, const TriangleMesh& mesh, JobRequest job, con
   for (int n : {2, 3, 5}) {
     SCOPED_TRACE(std::to_string(n) + " shards");
     int calls = 0;
-    absl::StatusOr<JobResult> r = client.run_sharded(job, n, [&](std::string_view phase, uint64_t done, uint64_t total) {
-      EXPECT_FALSE(phase.empty());
-      EXPECT_LE(done, total);
-      ++calls;
-    });
+    absl::StatusOr<JobResult> r =
+        client.run_sharded(job, n, [&](std::string_view phase, uint64_t done, uint64_t total) {
+          EXPECT_FALSE(phase.empty());
+          EXPECT_LE(done, total);
+          ++calls;
+        });
     ASSERT_TRUE(r.ok()) << r.status();
     EXPECT_GT(calls, 0);
     expect_same_polylines(r->polylines, single->polylines);
@@ -561,7 +568,8 @@ void check_sharded(Client& client, const TriangleMesh& mesh, JobRequest job, con
     ASSERT_EQ(r->shards.size(), static_cast<size_t>(n));
     EXPECT_EQ(r->shards.front().face_begin, 0u);
     EXPECT_EQ(r->shards.back().face_end, mesh.num_faces());
-    for (size_t k = 1; k < r->shards.size(); ++k) EXPECT_EQ(r->shards[k].face_begin, r->shards[k - 1].face_end);
+    for (size_t k = 1; k < r->shards.size(); ++k)
+      EXPECT_EQ(r->shards[k].face_begin, r->shards[k - 1].face_end);
     for (const ShardReport& s : r->shards) EXPECT_FALSE(s.peer.empty());
     EXPECT_GE(r->wire.attempts, n);
   }
@@ -581,7 +589,8 @@ TEST(ClientShards, ShardedRunOverTwoReplicasEqualsOneRunBitForBit) {
     job.mesh_name = "torus";
     job.field.expression = "x*y + z + 0.2*sin(7*x)*y";
     job.isovalues = {-0.15, 0.0, 0.2};
-    const IsolineResult local = extract_isolines(torus, *make_expression_field(job.field.expression), job.isovalues);
+    const IsolineResult local =
+        extract_isolines(torus, *make_expression_field(job.field.expression), job.isovalues);
     size_t at_vertices = 0;
     for (const Crossing& x : local.crossings) at_vertices += x.edge == kNoFace;
     EXPECT_GE(at_vertices, 2u) << "the test wants crossings at vertices";
@@ -613,9 +622,11 @@ TEST(ClientShards, ShardsOfAKilledReplicaAreRetriedOnTheOther) {
   a.kill_now();
   absl::StatusOr<JobResult> r = client.run_sharded(job, 4);
   ASSERT_TRUE(r.ok()) << r.status();
-  IsolineResult local = extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
+  IsolineResult local =
+      extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
   expect_same_polylines(r->polylines, local.polylines);
-  for (const ShardReport& s : r->shards) EXPECT_NE(s.peer.find(b.address()), std::string::npos) << s.peer;
+  for (const ShardReport& s : r->shards)
+    EXPECT_NE(s.peer.find(b.address()), std::string::npos) << s.peer;
 }
 
 TEST(ClientShards, AnUnknownMeshIdIsStreamedInstead) {
@@ -627,7 +638,8 @@ TEST(ClientShards, AnUnknownMeshIdIsStreamedInstead) {
   job.mesh_id = std::string(64, '0');  // not cached: each shard gets NOT_FOUND, then streams
   absl::StatusOr<JobResult> r = client.run_sharded(job, 3);
   ASSERT_TRUE(r.ok()) << r.status();
-  IsolineResult local = extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
+  IsolineResult local =
+      extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
   expect_same_polylines(r->polylines, local.polylines);
 }
 
@@ -639,7 +651,8 @@ TEST(ClientShards, MoreShardsThanTheReplicaAdmitsWaitForEachOther) {
   JobRequest job = small_job(mesh);
   absl::StatusOr<JobResult> r = client.run_sharded(job, 4);
   ASSERT_TRUE(r.ok()) << r.status();
-  IsolineResult local = extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
+  IsolineResult local =
+      extract_isolines(mesh, *make_expression_field(job.field.expression), job.isovalues);
   expect_same_polylines(r->polylines, local.polylines);
 }
 

@@ -401,7 +401,9 @@ const std::vector<FlagDef>& extract_flags() {
       {"--mesh-id", true, [](JobSpec& s, std::string_view v) { s.mesh_id = v; }},
       {"--upload", false, [](JobSpec& s, std::string_view) { s.upload = true; }},
       {"--shards", true,
-       [](JobSpec& s, std::string_view v) { s.shards = static_cast<int>(parse_integer("--shards", v, 1, 4096)); }},
+       [](JobSpec& s, std::string_view v) {
+         s.shards = static_cast<int>(parse_integer("--shards", v, 1, 4096));
+       }},
   };
   static const std::vector<FlagDef> all = [] {
     std::vector<FlagDef> v = flags;
@@ -480,7 +482,8 @@ std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args,
   if (spec.shards > 1) {
     if (!remote) throw UsageError("--shards N needs --server: the shards run as jobs on servers");
     if (slice) throw UsageError("--shards: the cut is not sharded; run slice without it");
-    if (!spec.given("--mesh")) throw UsageError("--shards N needs --mesh FILE: its faces are split");
+    if (!spec.given("--mesh"))
+      throw UsageError("--shards N needs --mesh FILE: its faces are split");
     if (spec.upload)
       throw UsageError("--shards uploads the mesh to every replica itself; leave out --upload");
   }
@@ -865,7 +868,8 @@ RemoteOutcome run_remote(const JobSpec& spec) {
                  spec.render.up == RenderOptions::Up::y};
   job.request_id = spec.request_id;
 
-  absl::StatusOr<JobResult> r = spec.shards > 1 ? client->run_sharded(job, spec.shards, show) : client->run(job, show);
+  absl::StatusOr<JobResult> r =
+      spec.shards > 1 ? client->run_sharded(job, spec.shards, show) : client->run(job, show);
   bar.clear();
   if (!r.ok()) throw_remote(r.status(), spec.server);
   out.result = std::move(*r);
@@ -930,14 +934,15 @@ void print_remote_summary(const JobSpec& spec, const RemoteOutcome& job, const s
               r.seconds_extraction, json_count(stats, "threads"), job.seconds_total,
               job.seconds_reading);
   const WireStats& w = r.wire;
-  std::printf("server  %s, request %s: sent %llu messages (%llu bytes), received %llu (%llu bytes), "
-              "first result after %.3f s%s\n",
-              spec.server.c_str(), r.request_id.c_str(),
-              static_cast<unsigned long long>(w.messages_sent),
-              static_cast<unsigned long long>(w.bytes_sent),
-              static_cast<unsigned long long>(w.messages_received),
-              static_cast<unsigned long long>(w.bytes_received), w.seconds_to_first_result,
-              w.attempts > 1 && r.shards.empty() ? (", " + std::to_string(w.attempts) + " attempts").c_str() : "");
+  std::printf(
+      "server  %s, request %s: sent %llu messages (%llu bytes), received %llu (%llu bytes), "
+      "first result after %.3f s%s\n",
+      spec.server.c_str(), r.request_id.c_str(), static_cast<unsigned long long>(w.messages_sent),
+      static_cast<unsigned long long>(w.bytes_sent),
+      static_cast<unsigned long long>(w.messages_received),
+      static_cast<unsigned long long>(w.bytes_received), w.seconds_to_first_result,
+      w.attempts > 1 && r.shards.empty() ? (", " + std::to_string(w.attempts) + " attempts").c_str()
+                                         : "");
   if (!r.shards.empty()) {
     // Where the shards ran: each replica with its count, and the slowest.
     std::vector<std::pair<std::string, int>> on;
@@ -956,9 +961,11 @@ void print_remote_summary(const JobSpec& spec, const RemoteOutcome& job, const s
       slowest = std::max(slowest, s.seconds);
     }
     std::string where;
-    for (const auto& [peer, n] : on) where += (where.empty() ? "" : ", ") + peer + " x" + std::to_string(n);
-    const std::string retried =
-        calls > static_cast<int>(r.shards.size()) ? ", " + std::to_string(calls) + " calls with retries" : "";
+    for (const auto& [peer, n] : on)
+      where += (where.empty() ? "" : ", ") + peer + " x" + std::to_string(n);
+    const std::string retried = calls > static_cast<int>(r.shards.size())
+                                    ? ", " + std::to_string(calls) + " calls with retries"
+                                    : "";
     std::printf("shards  %zu on %zu replica%s (%s)%s, slowest %.3f s\n", r.shards.size(), on.size(),
                 on.size() == 1 ? "" : "s", where.c_str(), retried.c_str(), slowest);
   }
