@@ -69,6 +69,7 @@ class ServerProcess {
     pid_ = fork();
     if (pid_ == 0) {
       prctl(PR_SET_PDEATHSIG, SIGKILL);  // no orphaned servers if the test dies
+      setenv("UBSAN_OPTIONS", "print_stacktrace=1", 0);  // so reports can be told apart
       int fd = open(log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
       dup2(fd, 1);
       dup2(fd, 2);
@@ -103,6 +104,15 @@ class ServerProcess {
       kill(pid_, SIGKILL);
       waitpid(pid_, nullptr, 0);
     }
+    // In sanitizer builds the server reports to its log: any report fails
+    // the test (but CGAL's own: its heat method swaps an uninitialized bool
+    // of Eigen_sparse_matrix).
+    const std::string text = log();
+    for (size_t at = text.find("runtime error:"); at != std::string::npos; at = text.find("runtime error:", at + 1))
+      if (text.substr(at, 1500).find("Eigen_sparse_matrix") == std::string::npos)
+        ADD_FAILURE() << "sanitizer report in the server's log:\n" << text.substr(at, 2000);
+    if (const size_t at = text.find("ERROR: AddressSanitizer"); at != std::string::npos)
+      ADD_FAILURE() << "sanitizer report in the server's log:\n" << text.substr(at, 4000);
     std::error_code ec;
     std::filesystem::remove_all(dir_, ec);
   }
