@@ -79,6 +79,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
                    const CutOptions& opts) {
   const auto t_start = std::chrono::steady_clock::now();
   validate_mesh(mesh);
+  check_coordinate_range(mesh);
   const size_t nv = mesh.num_vertices(), nf = mesh.num_faces();
   CutResult out;
   out.stats.faces_in = nf;

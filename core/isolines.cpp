@@ -1744,6 +1744,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   const auto t_start = Clock::now();
   check_options(opts, isovalues);
   validate_mesh(mesh);
+  check_coordinate_range(mesh);
 
   IsolineResult result;
   result.isovalues.assign(isovalues.begin(), isovalues.end());

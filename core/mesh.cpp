@@ -39,6 +39,13 @@ void validate_mesh(const TriangleMesh& mesh) {
   check_attr(mesh.colors.size(), 4, "colors");
 }
 
+void check_coordinate_range(const TriangleMesh& mesh) {
+  for (size_t i = 0; i < mesh.positions.size(); ++i)
+    if (std::abs(mesh.positions[i]) > kMaxGeometricCoordinate)
+      throw InvalidInput("vertex " + std::to_string(i / 3) +
+                         " has a coordinate beyond +-1e30 (the geometric predicates would overflow)");
+}
+
 Box3 bounding_box(const TriangleMesh& mesh) {
   Box3 box;
   const size_t nv = mesh.num_vertices();

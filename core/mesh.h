@@ -37,6 +37,15 @@ struct TriangleMesh {
 /// offending face or vertex, e.g. "face 12 references vertex 99 of 50".
 void validate_mesh(const TriangleMesh& mesh);
 
+/// Largest |coordinate| the geometric algorithms accept: beyond it, products
+/// in their predicates overflow (CGAL's exact fallback would abort).
+inline constexpr double kMaxGeometricCoordinate = 1e30;
+
+/// Throws InvalidInput naming the first vertex with a coordinate beyond
+/// +-kMaxGeometricCoordinate. The readers accept such values; the isoline
+/// and cutting algorithms call this first.
+void check_coordinate_range(const TriangleMesh& mesh);
+
 /// Axis-aligned bounding box of the vertices (zero box for an empty mesh).
 Box3 bounding_box(const TriangleMesh& mesh);
 

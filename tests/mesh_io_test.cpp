@@ -711,5 +711,21 @@ TEST(MeshIoPerf, MillionFaceObjAndOffReadQuickly) {
   }
 }
 
+TEST(CoordinateRange, HugeCoordinatesAreRejectedWithTheVertex) {
+  // Finite but huge: fine for the readers, too large for the predicates.
+  TriangleMesh m;
+  m.positions = {0, 0, 0, 1, 0, 0, 0, 8.9e307, 0};
+  m.triangles = {0, 1, 2};
+  EXPECT_NO_THROW(validate_mesh(m));
+  try {
+    check_coordinate_range(m);
+    FAIL() << "accepted a coordinate of 8.9e307";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("vertex 2"), std::string::npos) << e.what();
+  }
+  m.positions[7] = -1e29;
+  EXPECT_NO_THROW(check_coordinate_range(m));
+}
+
 }  // namespace
 }  // namespace isoslice
