@@ -38,15 +38,7 @@ cleanup() {
 }
 trap cleanup EXIT
 
-passed=0
-failed=0
-pass() { passed=$((passed + 1)); echo "ok   $1"; }
-fail() {
-  failed=$((failed + 1))
-  echo "FAIL $1"
-  shift
-  for line in "$@"; do echo "       $line"; done
-}
+. "$(dirname "$0")/load_checks.sh"
 
 # start_server NAME FLAGS...: starts a server on ephemeral ports, sets PORT
 # and PID.
@@ -74,30 +66,6 @@ start_server() {
   exit 1
 }
 
-# check NAME JSON PYTHON_EXPRESSIONS...: each expression, with d the parsed
-# JSON and l its first level, must be true.
-check() {
-  local name=$1 json=$2
-  shift 2
-  local out
-  if out=$("$PY" - "$json" "$@" 2>&1 <<'PYEOF'
-import json, sys
-d = json.load(open(sys.argv[1]))
-l = d["levels"][0]
-bad = [e for e in sys.argv[2:] if not eval(e)]
-for e in bad:
-    print("false: " + e)
-if bad:
-    print("level: " + json.dumps({k: l[k] for k in ("jobs", "ok", "errors", "shed", "errors_by_code",
-                                                    "error_messages", "latency_seconds")}))
-sys.exit(1 if bad else 0)
-PYEOF
-  ); then
-    pass "$name"
-  else
-    fail "$name" "$out"
-  fi
-}
 
 # --- 1. a short closed-loop run ----------------------------------------------
 # The cap stays well above the load's concurrency: a job's admission is

@@ -44,15 +44,7 @@ cleanup() {
 }
 trap cleanup EXIT
 
-passed=0
-failed=0
-pass() { passed=$((passed + 1)); echo "ok   $1"; }
-fail() {
-  failed=$((failed + 1))
-  echo "FAIL $1"
-  shift
-  for line in "$@"; do echo "       $line"; done
-}
+. "$(dirname "$0")/load_checks.sh"
 
 # start_server NAME [LISTEN]: a server on LISTEN (default an ephemeral port);
 # sets PID, GRPC and METRICS of NAME from its port file.
@@ -86,30 +78,6 @@ ok_jobs() {
     awk '/^isoslice_jobs_total\{code="OK"\}/ { n = $2 } END { printf "%d\n", n + 0 }'
 }
 
-# check NAME JSON PYTHON_EXPRESSIONS...: each expression, with d the parsed
-# JSON and l its first level, must be true.
-check() {
-  local name=$1 json=$2
-  shift 2
-  local out
-  if out=$("$PY" - "$json" "$@" 2>&1 <<'PYEOF'
-import json, sys
-d = json.load(open(sys.argv[1]))
-l = d["levels"][0]
-bad = [e for e in sys.argv[2:] if not eval(e)]
-for e in bad:
-    print("false: " + e)
-if bad:
-    print("level: " + json.dumps({k: l[k] for k in ("jobs", "ok", "errors", "mismatches", "retried",
-                                                    "errors_by_code", "error_messages")}))
-sys.exit(1 if bad else 0)
-PYEOF
-  ); then
-    pass "$name"
-  else
-    fail "$name" "$out"
-  fi
-}
 
 # fair NAME BEFORE_A BEFORE_B BEFORE_C: each replica's OK jobs since BEFORE_*
 # within [0.5, 1.5] x their mean.
