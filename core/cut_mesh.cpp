@@ -563,22 +563,41 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
   out.stats.area_in = surface_area(mesh);
 
   if (opts.seam_mesh) {
-    TriangleMesh& s = out.seam_mesh;
-    const bool has_n = !mesh.normals.empty(), has_uv = !mesh.uvs.empty(), has_c = !mesh.colors.empty();
-    for (size_t b = 0; b < num_bands; ++b) {
-      const TriangleMesh& m = out.bands[b];
-      const uint32_t base = uint32_t(s.num_vertices());
-      s.positions.insert(s.positions.end(), m.positions.begin(), m.positions.end());
-      if (has_n) s.normals.insert(s.normals.end(), m.normals.begin(), m.normals.end());
-      if (has_uv) s.uvs.insert(s.uvs.end(), m.uvs.begin(), m.uvs.end());
-      if (has_c) s.colors.insert(s.colors.end(), m.colors.begin(), m.colors.end());
-      for (uint32_t v : m.triangles) s.triangles.push_back(base + v);
-      s.num_faces();
-      out.seam_face_band.insert(out.seam_face_band.end(), m.num_faces(), uint32_t(b));
-    }
+    SeamMesh joined = join_bands(out.bands);
+    out.seam_mesh = std::move(joined.mesh);
+    out.seam_face_band = std::move(joined.face_band);
   }
   out.stats.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return out;
+}
+
+SeamMesh join_bands(const std::vector<TriangleMesh>& bands) {
+  SeamMesh out;
+  TriangleMesh& s = out.mesh;
+  auto all_have = [&](auto member) {
+    return !bands.empty() &&
+           std::all_of(bands.begin(), bands.end(), [&](const TriangleMesh& m) {
+             return !(m.*member).empty() || m.num_vertices() == 0;
+           });
+  };
+  const bool has_n = all_have(&TriangleMesh::normals), has_uv = all_have(&TriangleMesh::uvs),
+             has_c = all_have(&TriangleMesh::colors);
+  size_t nv = 0, nf = 0;
+  for (const TriangleMesh& m : bands) nv += m.num_vertices(), nf += m.num_faces();
+  s.positions.reserve(3 * nv);
+  s.triangles.reserve(3 * nf);
+  out.face_band.reserve(nf);
+  for (size_t b = 0; b < bands.size(); ++b) {
+    const TriangleMesh& m = bands[b];
+    const uint32_t base = uint32_t(s.num_vertices());
+    s.positions.insert(s.positions.end(), m.positions.begin(), m.positions.end());
+    if (has_n) s.normals.insert(s.normals.end(), m.normals.begin(), m.normals.end());
+    if (has_uv) s.uvs.insert(s.uvs.end(), m.uvs.begin(), m.uvs.end());
+    if (has_c) s.colors.insert(s.colors.end(), m.colors.begin(), m.colors.end());
+    for (uint32_t v : m.triangles) s.triangles.push_back(base + v);
+    out.face_band.insert(out.face_band.end(), m.num_faces(), uint32_t(b));
+  }
   return out;
 }
 

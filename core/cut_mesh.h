@@ -78,8 +78,8 @@ struct CutResult {
   std::vector<std::vector<uint32_t>> band_original_vertex;
   /// Sorted distinct isovalues; band b lies between sorted_isovalues[b-1] and [b].
   std::vector<double> sorted_isovalues;
-  /// If CutOptions::seam_mesh: all bands in one mesh (bands concatenated, so
-  /// vertices on a seam appear once per band) and the band of each face.
+  /// If CutOptions::seam_mesh: join_bands(bands), all bands in one mesh with
+  /// the seams duplicated, and the band of each face.
   TriangleMesh seam_mesh;
   std::vector<uint32_t> seam_face_band;
 
@@ -99,6 +99,16 @@ struct CutResult {
     double seconds = 0;         ///< Wall time of cut_mesh.
   } stats;
 };
+
+/// One mesh from the bands, each band's vertices and faces appended in band
+/// order: a vertex on a seam appears once per band that uses it, so the seam
+/// is an open boundary in the result (the form UV unwrapping, simulation and
+/// toolpath tools ask for). Attributes are kept when every band has them.
+struct SeamMesh {
+  TriangleMesh mesh;
+  std::vector<uint32_t> face_band;  ///< Band of each face of mesh.
+};
+SeamMesh join_bands(const std::vector<TriangleMesh>& bands);
 
 /// Cuts `mesh` along the curve pieces of `isolines` (which must come from
 /// extract_isolines on this mesh) into one mesh per band. `field` is the

@@ -999,7 +999,7 @@ class OutBuffer {
   std::string buf_;
 };
 
-void emit_obj(const TriangleMesh& m, OutBuffer& out) {
+void emit_obj(const TriangleMesh& m, const MeshWriteOptions& opts, OutBuffer& out) {
   const size_t nv = m.num_vertices();
   const bool n = !m.normals.empty(), t = !m.uvs.empty(), c = !m.colors.empty();
   out.put("# isoslice\n");
@@ -1021,7 +1021,12 @@ void emit_obj(const TriangleMesh& m, OutBuffer& out) {
       out.put('\n');
     }
   // Attributes are per vertex, so a corner's v, vt and vn indices coincide.
+  const std::span<const uint32_t> labels = opts.face_labels;
   for (size_t f = 0; f < m.num_faces(); ++f) {
+    if (!labels.empty() && (f == 0 || labels[f] != labels[f - 1])) {
+      out.put("g "), out.put(opts.face_label_name), out.put('_'), out.num(uint64_t{labels[f]});
+      out.put('\n');
+    }
     out.put('f');
     for (int k = 0; k < 3; ++k) {
       uint64_t i = uint64_t{m.corner(f, k)} + 1;
@@ -1056,7 +1061,7 @@ void emit_off(const TriangleMesh& m, OutBuffer& out) {
   }
 }
 
-void emit_ply(const TriangleMesh& m, OutBuffer& out) {
+void emit_ply(const TriangleMesh& m, const MeshWriteOptions& opts, OutBuffer& out) {
   const size_t nv = m.num_vertices();
   const bool n = !m.normals.empty(), t = !m.uvs.empty(), c = !m.colors.empty();
   const bool wide = nv > static_cast<size_t>(std::numeric_limits<int32_t>::max());
@@ -1069,8 +1074,10 @@ void emit_ply(const TriangleMesh& m, OutBuffer& out) {
   out.put("element face ");
   out.num(uint64_t{m.num_faces()});
   // "int" is what most tools expect; "uint" only when ids need it.
-  out.put(wide ? "\nproperty list uchar uint vertex_indices\nend_header\n"
-               : "\nproperty list uchar int vertex_indices\nend_header\n");
+  out.put(wide ? "\nproperty list uchar uint vertex_indices\n" : "\nproperty list uchar int vertex_indices\n");
+  const bool labelled = !opts.face_labels.empty();
+  if (labelled) out.put("property int "), out.put(opts.face_label_name), out.put('\n');
+  out.put("end_header\n");
   for (size_t v = 0; v < nv; ++v) {
     for (int k = 0; k < 3; ++k) out.raw_le(m.positions[3 * v + k]);
     if (n)
@@ -1084,6 +1091,7 @@ void emit_ply(const TriangleMesh& m, OutBuffer& out) {
   for (size_t f = 0; f < m.num_faces(); ++f) {
     out.raw_le(uint8_t{3});
     for (int k = 0; k < 3; ++k) out.raw_le(m.corner(f, k));
+    if (labelled) out.raw_le(static_cast<int32_t>(opts.face_labels[f]));
   }
 }
 
@@ -1130,6 +1138,16 @@ std::string read_whole_file(const std::string& path) {
   return data;
 }
 
+void write_bytes(const std::string& s, const std::string& path) {
+  std::FILE* f = std::fopen(path.c_str(), "wb");
+  if (f == nullptr) throw IoError("cannot open " + path + " for writing: " + std::strerror(errno));
+  size_t put = std::fwrite(s.data(), 1, s.size(), f);
+  int err = errno;
+  bool closed = std::fclose(f) == 0;
+  if (!closed && put == s.size()) err = errno;
+  if (put != s.size() || !closed) throw IoError("cannot write " + path + ": " + std::strerror(err));
+}
+
 }  // namespace
 
 const char* supported_mesh_extensions() { return ".obj, .off, .ply, .stl"; }
@@ -1166,25 +1184,40 @@ TriangleMesh read_mesh(const std::string& path) {
 }
 
 void write_mesh(const TriangleMesh& mesh, const std::string& path) {
+  write_mesh(mesh, path, MeshWriteOptions{});
+}
+
+void write_mesh(const TriangleMesh& mesh, const std::string& path, const MeshWriteOptions& opts) {
+  if (!opts.face_labels.empty() && opts.face_labels.size() != mesh.num_faces())
+    throw InvalidInput("cannot write " + path + ": " + std::to_string(opts.face_labels.size()) +
+                       " face labels for " + std::to_string(mesh.num_faces()) + " faces");
+  const std::string& name = opts.face_label_name;
+  bool plain = !name.empty() && !std::isdigit(static_cast<unsigned char>(name[0])) &&
+               std::all_of(name.begin(), name.end(), [](char ch) {
+                 return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_';
+               });
+  if (!plain) throw InvalidInput("cannot write " + path + ": face label name " + quoted(name) +
+                                 " is not a plain identifier");
+  for (uint32_t l : opts.face_labels)
+    if (l > static_cast<uint32_t>(std::numeric_limits<int32_t>::max()))
+      throw InvalidInput("cannot write " + path + ": face label " + std::to_string(l) + " too large");
   std::string ext = extension_of(path);
   if (ext != "obj" && ext != "off" && ext != "ply" && ext != "stl")
     throw IoError("cannot write " + path + ": unsupported mesh file extension (supported: .obj, .off, "
                   ".ply, .stl)");
   validate_mesh(mesh);
   OutBuffer out;
-  if (ext == "obj") emit_obj(mesh, out);
+  if (ext == "obj") emit_obj(mesh, opts, out);
   else if (ext == "off") emit_off(mesh, out);
-  else if (ext == "ply") emit_ply(mesh, out);
+  else if (ext == "ply") emit_ply(mesh, opts, out);
   else emit_stl(mesh, out);
+  write_bytes(out.str(), path);
+}
 
-  std::FILE* f = std::fopen(path.c_str(), "wb");
-  if (f == nullptr) throw IoError("cannot open " + path + " for writing: " + std::strerror(errno));
-  const std::string& s = out.str();
-  size_t put = std::fwrite(s.data(), 1, s.size(), f);
-  int err = errno;
-  bool closed = std::fclose(f) == 0;
-  if (!closed && put == s.size()) err = errno;
-  if (put != s.size() || !closed) throw IoError("cannot write " + path + ": " + std::strerror(err));
+void write_face_labels(std::span<const uint32_t> labels, const std::string& path) {
+  OutBuffer out;
+  for (uint32_t l : labels) out.num(uint64_t{l}), out.put('\n');
+  write_bytes(out.str(), path);
 }
 
 }  // namespace isoslice

@@ -1,6 +1,8 @@
 // Reading and writing triangle meshes (OBJ, OFF, PLY, STL).
 #pragma once
 
+#include <cstdint>
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -35,6 +37,24 @@ TriangleMesh read_mesh(const std::string& path);
 /// Numbers are written in shortest round-trip form, so reading an OBJ, OFF
 /// or PLY file back gives bit-identical positions, normals and UVs.
 void write_mesh(const TriangleMesh& mesh, const std::string& path);
+
+/// What write_mesh can add beyond the mesh itself.
+struct MeshWriteOptions {
+  /// Empty, or one label per face (for example the band of each face of a
+  /// seam mesh). PLY: an `int` face property named face_label_name. OBJ: a
+  /// `g NAME_K` group line wherever the label changes (faces with equal labels
+  /// should be contiguous). OFF and STL have no place for it: the caller keeps
+  /// a side file (see write_face_labels).
+  std::span<const uint32_t> face_labels;
+  std::string face_label_name = "label";
+};
+
+/// write_mesh with options. Throws InvalidInput if face_labels is neither
+/// empty nor one per face, or the name is not a plain identifier.
+void write_mesh(const TriangleMesh& mesh, const std::string& path, const MeshWriteOptions& opts);
+
+/// Writes one label per line (decimal), face order. Throws IoError on failure.
+void write_face_labels(std::span<const uint32_t> labels, const std::string& path);
 
 /// Parses mesh file content already in memory. `format` is an extension
 /// ("obj", ".OFF", "ply", "stl"; case-insensitive) and `name` is the file name

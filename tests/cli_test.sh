@@ -321,6 +321,33 @@ if expect_ok "slice three isovalues as PLY" slice --mesh "$SPHERE" --field z --i
     check "slice render wrote a PNG" test -s "$TMP/sl3.png"
   fi
 fi
+# The seam mesh: every band's faces in one mesh, labelled with their band.
+if expect_ok "slice --seam-mesh (OBJ)" slice --mesh "$SPHERE" --field z --iso 0.2 --out-dir "$TMP/seam1" \
+  --seam-mesh --quiet; then
+  faces_below=$(grep -c '^f ' "$TMP/seam1/below.obj")
+  faces_above=$(grep -c '^f ' "$TMP/seam1/above.obj")
+  check "seam mesh has every band's faces" \
+    test "$(grep -c '^f ' "$TMP/seam1/seam-mesh.obj")" -eq $((faces_below + faces_above))
+  check "seam mesh groups band_0 then band_1" \
+    test "$(grep '^g ' "$TMP/seam1/seam-mesh.obj" | tr '\n' ' ')" = "g band_0 g band_1 "
+  check "seam mesh labels: below's faces then above's" \
+    test "$(uniq -c "$TMP/seam1/seam-mesh-bands.txt" | awk '{printf "%s:%s ", $2, $1}')" = \
+    "0:$faces_below 1:$faces_above "
+  verts_below=$(grep -c '^v ' "$TMP/seam1/below.obj")
+  verts_above=$(grep -c '^v ' "$TMP/seam1/above.obj")
+  check "seam vertices duplicated (one copy per band)" \
+    test "$(grep -c '^v ' "$TMP/seam1/seam-mesh.obj")" -eq $((verts_below + verts_above))
+fi
+if expect_ok "slice --seam-mesh (PLY, three isovalues)" slice --mesh "$SPHERE" --field z \
+  --iso -0.5,0,0.5 --out-dir "$TMP/seam3" --format ply --seam-mesh --quiet; then
+  check "PLY seam mesh has a face property band" grep -aq '^property int band$' "$TMP/seam3/seam-mesh.ply"
+  ply_faces=$(grep -a '^element face ' "$TMP/seam3/seam-mesh.ply" | awk '{print $3}')
+  check "one band label per PLY face" test "$(wc -l < "$TMP/seam3/seam-mesh-bands.txt")" -eq "$ply_faces"
+  check "labels are the bands 0..3 in order" \
+    test "$(uniq "$TMP/seam3/seam-mesh-bands.txt" | tr '\n' ' ')" = "0 1 2 3 "
+fi
+expect_bad_input "--seam-mesh is for slice" "seam-mesh" extract --mesh "$SPHERE" --field z --iso 0 \
+  --out "$TMP/x.obj" --seam-mesh
 expect_bad_input "slice needs --out-dir" "out-dir" slice --mesh "$SPHERE" --field z --iso 0 \
   --out "$TMP/x.obj"
 expect_bad_input "slice: bad --format" "format" slice --mesh "$SPHERE" --field z --iso 0 \

@@ -394,6 +394,57 @@ TEST(MeshIo, WrittenObjUsesOneBasedSlashSyntax) {
   EXPECT_NE(read_file(tmp.path("b.obj")).find("\nf 1//1 2//2 3//3\n"), std::string::npos);
 }
 
+TEST(MeshIo, FaceLabelsBecomePlyPropertyAndObjGroupsAndReadBackUnchanged) {
+  TempDir tmp;
+  TriangleMesh m = make_grid(0, 0, 1, 1, 2, 2);  // 8 faces
+  std::vector<uint32_t> labels = {0, 0, 0, 2, 2, 5, 5, 5};
+  MeshWriteOptions opts;
+  opts.face_labels = labels;
+  opts.face_label_name = "band";
+  write_mesh(m, tmp.path("l.ply"), opts);
+  std::string ply = read_file(tmp.path("l.ply"));
+  size_t header_end = ply.find("end_header\n");
+  ASSERT_NE(header_end, std::string::npos);
+  EXPECT_NE(ply.find("element face 8\nproperty list uchar int vertex_indices\nproperty int band\n"),
+            std::string::npos);
+  // Binary body: vertices (3 doubles each), then per face 1 + 3*4 + 4 bytes.
+  const size_t body = header_end + 11 + m.num_vertices() * 24;
+  ASSERT_EQ(ply.size(), body + 8 * 17);
+  for (size_t f = 0; f < 8; ++f) {
+    int32_t label;
+    std::memcpy(&label, ply.data() + body + f * 17 + 13, 4);
+    EXPECT_EQ(label, static_cast<int32_t>(labels[f])) << "face " << f;
+  }
+  TriangleMesh back = read_mesh(tmp.path("l.ply"));
+  EXPECT_EQ(back.positions, m.positions);
+  EXPECT_EQ(back.triangles, m.triangles);
+
+  write_mesh(m, tmp.path("l.obj"), opts);
+  std::string obj = read_file(tmp.path("l.obj"));
+  std::vector<std::string> groups;
+  for (size_t at = obj.find("\ng "); at != std::string::npos; at = obj.find("\ng ", at + 1))
+    groups.push_back(obj.substr(at + 1, obj.find('\n', at + 1) - at - 1));
+  EXPECT_EQ(groups, (std::vector<std::string>{"g band_0", "g band_2", "g band_5"}));
+  back = read_mesh(tmp.path("l.obj"));
+  EXPECT_EQ(back.triangles, m.triangles);
+
+  write_face_labels(labels, tmp.path("l.txt"));
+  EXPECT_EQ(read_file(tmp.path("l.txt")), "0\n0\n0\n2\n2\n5\n5\n5\n");
+}
+
+TEST(MeshIoErrors, FaceLabelsMustMatchTheFacesAndHaveAPlainName) {
+  TempDir tmp;
+  TriangleMesh m = make_grid(0, 0, 1, 1, 2, 2);
+  std::vector<uint32_t> labels(7, 1);
+  MeshWriteOptions opts;
+  opts.face_labels = labels;
+  EXPECT_THROW(write_mesh(m, tmp.path("a.ply"), opts), InvalidInput);
+  labels.push_back(1);
+  opts.face_labels = labels;
+  opts.face_label_name = "band id";
+  EXPECT_THROW(write_mesh(m, tmp.path("a.ply"), opts), InvalidInput);
+}
+
 TEST(MeshIo, OffVariantsAndCommentsAreRead) {
   // Counts on the header line, comments, blank lines, integer colours, face colours.
   std::string off = "COFF 3 1 0\n# comment\n\n0 0 0 255 0 0 255\n1 0 0 0 255 0 255\n0 1 0 0 0 255 255\n"

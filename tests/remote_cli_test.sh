@@ -267,12 +267,16 @@ same geodesic-normalized --mesh "$SPHERE" --normalize --field-geodesic 3 --iso 1
 # Slice formats and a slice picture.
 for fmt in ply off; do
   if expect_ok "slice --format $fmt locally" slice --mesh "$SPHERE" --field z --iso=-0.5,0.5 \
-    --out-dir "$TMP/fmt-$fmt.local" --format $fmt --png "$TMP/fmt-$fmt.local.png" --size 120x90 --quiet &&
+    --out-dir "$TMP/fmt-$fmt.local" --format $fmt --seam-mesh --png "$TMP/fmt-$fmt.local.png" --size 120x90 --quiet &&
     expect_ok "slice --format $fmt --server" slice --mesh "$SPHERE" --field z --iso=-0.5,0.5 \
-      --out-dir "$TMP/fmt-$fmt.remote" --format $fmt --png "$TMP/fmt-$fmt.remote.png" --size 120x90 \
+      --out-dir "$TMP/fmt-$fmt.remote" --format $fmt --seam-mesh --png "$TMP/fmt-$fmt.remote.png" --size 120x90 \
       --server "$S" --quiet; then
     check "slice --format $fmt: bands identical" cmp -s "$TMP/fmt-$fmt.local/band-1.$fmt" \
       "$TMP/fmt-$fmt.remote/band-1.$fmt"
+    check "slice --format $fmt: seam mesh identical" cmp -s "$TMP/fmt-$fmt.local/seam-mesh.$fmt" \
+      "$TMP/fmt-$fmt.remote/seam-mesh.$fmt"
+    check "slice --format $fmt: seam labels identical" cmp -s "$TMP/fmt-$fmt.local/seam-mesh-bands.txt" \
+      "$TMP/fmt-$fmt.remote/seam-mesh-bands.txt"
     check "slice --format $fmt: picture identical" cmp -s "$TMP/fmt-$fmt.local.png" "$TMP/fmt-$fmt.remote.png"
   fi
 done

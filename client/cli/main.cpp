@@ -136,7 +136,10 @@ constexpr const char* kExtractHelp =
     "                         then in these coordinates.\n"
     "  --stats STATS.json     Also write counts, timings and errors as JSON.\n"
     "  slice only: --out-dir DIR (instead of --out) gets below/above (one isovalue) or\n"
-    "  band-0..K, plus isolines.obj; --format obj|ply|off.\n"
+    "  band-0..K, plus isolines.obj; --format obj|ply|off. --seam-mesh also writes\n"
+    "  DIR/seam-mesh.FORMAT, all bands in one mesh with the seams duplicated, with the\n"
+    "  band of each face (PLY: face property 'band'; OBJ: groups band_K) and\n"
+    "  DIR/seam-mesh-bands.txt, one band per face per line, for any format.\n"
     "  --png PNG              Also draw a picture (--view iso|front|back|top|bottom|left|\n"
     "                         right, --size WxH, --up z|y).\n"
 
@@ -204,6 +207,7 @@ struct JobSpec {
   std::string out_dir;     ///< slice: output folder.
   std::string format = "obj";  ///< slice: obj, ply or off.
   bool slice = false;      ///< The command is slice (pieces) rather than extract.
+  bool seam_mesh = false;  ///< slice: also write the bands joined into one seam mesh.
   bool quiet = false;
 
   // Network mode (--server): where and how to connect, and the mesh cache.
@@ -398,6 +402,7 @@ const std::vector<FlagDef>& extract_flags() {
        }},
       {"--normalize", false, [](JobSpec& s, std::string_view) { s.normalize = true; }},
       {"--quiet", false, [](JobSpec& s, std::string_view) { s.quiet = true; }},
+      {"--seam-mesh", false, [](JobSpec& s, std::string_view) { s.seam_mesh = true; }},
       {"--mesh-id", true, [](JobSpec& s, std::string_view v) { s.mesh_id = v; }},
       {"--upload", false, [](JobSpec& s, std::string_view) { s.upload = true; }},
       {"--shards", true,
@@ -502,6 +507,8 @@ std::optional<JobSpec> parse_extract(const std::vector<std::string_view>& args,
     throw UsageError("--out and --stats name the same file");
   if (slice && !spec.out_path.empty()) throw UsageError("slice writes to --out-dir, not --out");
   if (!slice && !spec.out_dir.empty()) throw UsageError("--out-dir belongs to 'isoslice slice'");
+  if (!slice && spec.seam_mesh) throw UsageError("--seam-mesh belongs to 'isoslice slice'");
+  if (!slice && spec.given("--format")) throw UsageError("--format belongs to 'isoslice slice'");
   if (spec.field_flags.size() > 1)
     throw UsageError(std::string(spec.field_flags[0]) + " and " + std::string(spec.field_flags[1]) +
                      " both give the field; use one");
@@ -1004,6 +1011,30 @@ int run_extract_remote(const JobSpec& spec) {
   return 0;
 }
 
+// The pieces of a slice into --out-dir (below/above or band-K) and, with
+// --seam-mesh, the bands joined into one mesh with its face labels. Both
+// local and remote slices write through here, so their files match.
+std::vector<std::string> write_bands(const JobSpec& spec, const std::vector<TriangleMesh>& bands) {
+  const std::string dir = spec.out_dir + "/";
+  std::vector<std::string> written;
+  for (size_t b = 0; b < bands.size(); ++b) {
+    std::string name = bands.size() == 2 ? (b == 0 ? "below" : "above") : "band-" + std::to_string(b);
+    written.push_back(dir + name + "." + spec.format);
+    write_mesh(bands[b], written.back());
+  }
+  if (spec.seam_mesh) {
+    SeamMesh seams = join_bands(bands);
+    MeshWriteOptions opts;
+    opts.face_labels = seams.face_band;
+    opts.face_label_name = "band";
+    written.push_back(dir + "seam-mesh." + spec.format);
+    write_mesh(seams.mesh, written.back(), opts);
+    written.push_back(dir + "seam-mesh-bands.txt");
+    write_face_labels(seams.face_band, written.back());
+  }
+  return written;
+}
+
 int run_slice_remote(const JobSpec& spec) {
   std::error_code ec;
   std::filesystem::create_directories(spec.out_dir, ec);
@@ -1014,12 +1045,7 @@ int run_slice_remote(const JobSpec& spec) {
   RemoteOutcome job = run_remote(spec);
   const std::vector<TriangleMesh>& bands = job.result.bands;
   const std::string dir = spec.out_dir + "/";
-  std::vector<std::string> written;
-  for (size_t b = 0; b < bands.size(); ++b) {
-    std::string name = bands.size() == 2 ? (b == 0 ? "below" : "above") : "band-" + std::to_string(b);
-    written.push_back(dir + name + "." + spec.format);
-    write_mesh(bands[b], written.back());
-  }
+  std::vector<std::string> written = write_bands(spec, bands);
   IsolineResult lines = polylines_of(job.result);
   write_polylines_obj(lines, dir + "isolines.obj");
   if (!spec.stats_path.empty()) write_text_file(spec.stats_path, job.result.stats_json);
@@ -1072,13 +1098,7 @@ int run_slice(const JobSpec& spec) {
   JobOutcome job = run_local(spec);
   CutResult cut = cut_mesh(job.mesh, job.result, *job.field);
   const std::string dir = spec.out_dir + "/";
-  std::vector<std::string> written;
-  for (size_t b = 0; b < cut.bands.size(); ++b) {
-    std::string name = cut.bands.size() == 2 ? (b == 0 ? "below" : "above")
-                                             : "band-" + std::to_string(b);
-    written.push_back(dir + name + "." + spec.format);
-    write_mesh(cut.bands[b], written.back());
-  }
+  std::vector<std::string> written = write_bands(spec, cut.bands);
   write_polylines_obj(job.result, dir + "isolines.obj");
   if (!spec.stats_path.empty()) write_stats_json(job.result, job.info, spec.stats_path);
   // The cut's own figures next to the pieces.
