@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <exception>
 #include <cmath>
 #include <map>
 #include <string>
@@ -17,6 +18,7 @@
 #include <utility>
 
 #include "core/errors.h"
+#include "core/parallel.h"
 
 namespace isoslice {
 namespace {
@@ -165,13 +167,23 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     }
   }
 
-  std::vector<OutTriangle> tris;
-  tris.reserve(nf + 4 * isolines.pieces.size());
-  std::vector<Region> regions;
-  regions.reserve(nf);
+  // Every face on its own, in fixed blocks of faces written to their own
+  // slots; the blocks are joined in face order, so vertex and region ids come
+  // out as a serial run would give them, for any number of threads.
+  const uint32_t base_ng = uint32_t(gpos.size());
+  struct FaceBlock {
+    std::vector<OutTriangle> tris;  // regions block-local; new vertices base_ng + block-local
+    std::vector<Region> regions;
+    std::vector<Vec3> new_pos;
+    std::vector<Recipe> new_recipe;
+    CutResult::Stats stats;          // the counters only
+    std::exception_ptr error;        // the block's first failure, rethrown in block order
+  };
+  constexpr size_t kBlockFaces = 256;
+  std::vector<FaceBlock> blocks((nf + kBlockFaces - 1) / kBlockFaces);
 
-  for (size_t f = 0; f < nf; ++f) {
-    if (opts.cancel && (f & 1023) == 0 && opts.cancel->load(std::memory_order_relaxed)) throw Cancelled();
+  auto cut_face = [&](size_t f, FaceBlock& blk) {
+    auto position_of = [&](uint32_t g) { return g < base_ng ? gpos[g] : blk.new_pos[g - base_ng]; };
     const uint32_t cv[3] = {mesh.corner(f, 0), mesh.corner(f, 1), mesh.corner(f, 2)};
     const Vec3 p[3] = {mesh.vertex(cv[0]), mesh.vertex(cv[1]), mesh.vertex(cv[2])};
     // Crossings on each local edge k (corner k -> k+1), sorted along it.
@@ -192,18 +204,18 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     const uint32_t pb = piece_offsets[f], pe = piece_offsets[f + 1];
     const Vec3 centroid = (1.0 / 3) * (p[0] + p[1] + p[2]);
     if (!any_crossing && pb == pe) {  // copied unchanged
-      regions.push_back({uint32_t(f), centroid, -1, false});
-      tris.push_back({{cv[0], cv[1], cv[2]}, uint32_t(regions.size() - 1)});
-      continue;
+      blk.regions.push_back({uint32_t(f), centroid, -1, false});
+      blk.tris.push_back({{cv[0], cv[1], cv[2]}, uint32_t(blk.regions.size() - 1)});
+      return;
     }
     const Vec3 n3 = cross(p[1] - p[0], p[2] - p[0]);
     const double longest = std::max({norm(p[1] - p[0]), norm(p[2] - p[1]), norm(p[0] - p[2])});
     if (!(norm(n3) > 1e-14 * longest * longest) || cv[0] == cv[1] || cv[1] == cv[2] || cv[0] == cv[2]) {
-      ++out.stats.skipped_faces;
-      continue;
+      ++blk.stats.skipped_faces;
+      return;
     }
-    ++out.stats.cut_faces;
-    const size_t tris_before = tris.size(), regions_before = regions.size();
+    ++blk.stats.cut_faces;
+    const size_t tris_before = blk.tris.size(), regions_before = blk.regions.size();
     try {
     // Local frame: e1 along edge 0, e2 in plane, corners counter-clockwise.
     const Vec3 e1 = (1 / norm(p[1] - p[0])) * (p[1] - p[0]);
@@ -219,12 +231,12 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     };
     // A new output vertex inside this face, at weights l of its corners.
     auto add_face_vertex = [&](const std::array<double, 3>& l, Vec3 pos) {
-      const uint32_t id = uint32_t(gpos.size());
-      gpos.push_back(pos);
+      const uint32_t id = base_ng + uint32_t(blk.new_pos.size());
+      blk.new_pos.push_back(pos);
       Recipe r;
       r.v = {cv[0], cv[1], cv[2]};
       r.w = l;
-      recipe.push_back(r);
+      blk.new_recipe.push_back(r);
       return id;
     };
 
@@ -307,7 +319,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     // New vertices where constraints met.
     for (auto v = cdt.finite_vertices_begin(); v != cdt.finite_vertices_end(); ++v) {
       if (v->info().id != kNoFace) continue;
-      ++out.stats.constraint_vertices;
+      ++blk.stats.constraint_vertices;
       Vec2 x{v->point().x(), v->point().y()};
       auto l = bary(x);
       v->info().id = add_face_vertex(l, l[0] * p[0] + l[1] * p[1] + l[2] * p[2]);
@@ -390,7 +402,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
           }
           hint = h->face();
           h->info().id = add_face_vertex(l, l[0] * p[0] + l[1] * p[1] + l[2] * p[2]);
-          ++out.stats.steiner_points;
+          ++blk.stats.steiner_points;
           ++inserted;
         }
       }
@@ -416,28 +428,28 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     flood(cdt.infinite_face(), -2);
     for (auto fit = cdt.all_faces_begin(); fit != cdt.all_faces_end(); ++fit)
       if (cdt.is_infinite(fit) && fit->info().region == -1) flood(fit, -2);
-    const uint32_t region_base = uint32_t(regions.size());
+    const uint32_t region_base = uint32_t(blk.regions.size());
     int num_local = 0;
     for (auto fit = cdt.finite_faces_begin(); fit != cdt.finite_faces_end(); ++fit)
       if (fit->info().region == -1) flood(fit, num_local++);
     std::vector<double> best_area(num_local, -1);
-    for (int r = 0; r < num_local; ++r) regions.push_back({uint32_t(f), centroid, -1, false});
-    out.stats.regions += size_t(num_local);
+    for (int r = 0; r < num_local; ++r) blk.regions.push_back({uint32_t(f), centroid, -1, false});
+    blk.stats.regions += size_t(num_local);
     for (auto fit = cdt.finite_faces_begin(); fit != cdt.finite_faces_end(); ++fit) {
       const int r = fit->info().region;
       if (r < 0) continue;
-      Region& reg = regions[region_base + r];
+      Region& reg = blk.regions[region_base + r];
       uint32_t g[3];
       Vec2 x[3];
       for (int k = 0; k < 3; ++k) {
         g[k] = fit->vertex(k)->info().id;
         x[k] = {fit->vertex(k)->point().x(), fit->vertex(k)->point().y()};
       }
-      tris.push_back({{g[0], g[1], g[2]}, region_base + r});
+      blk.tris.push_back({{g[0], g[1], g[2]}, region_base + r});
       double a = cross(x[1] - x[0], x[2] - x[0]);
       if (a > best_area[r]) {
         best_area[r] = a;
-        reg.probe = (1.0 / 3) * (gpos[g[0]] + gpos[g[1]] + gpos[g[2]]);
+        reg.probe = (1.0 / 3) * (position_of(g[0]) + position_of(g[1]) + position_of(g[2]));
       }
       for (int i = 0; i < 3; ++i) {
         if (!fit->is_constrained(i)) continue;
@@ -455,10 +467,62 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     } catch (const CGAL::Failure_exception&) {
       // A CGAL precondition failed on this face's constraints (should not
       // happen): drop the face rather than the whole cut, and count it.
-      tris.resize(tris_before);
-      regions.resize(regions_before);
-      ++out.stats.failed_faces;
-      ++out.stats.skipped_faces;
+      blk.tris.resize(tris_before);
+      blk.regions.resize(regions_before);
+      ++blk.stats.failed_faces;
+      ++blk.stats.skipped_faces;
+    }
+  };
+
+  ParallelOptions par;
+  par.pool = opts.pool;
+  par.max_threads = opts.threads;
+  par.grain = 1;
+  par.cancel = opts.cancel;
+  parallel_for(blocks.size(), [&](size_t b0, size_t b1) {
+    for (size_t b = b0; b < b1; ++b) {
+      FaceBlock& blk = blocks[b];
+      const size_t f_end = std::min(nf, (b + 1) * kBlockFaces);
+      try {
+        for (size_t f = b * kBlockFaces; f < f_end; ++f) cut_face(f, blk);
+      } catch (...) {
+        blk.error = std::current_exception();
+      }
+    }
+  }, par);
+
+  std::vector<OutTriangle> tris;
+  std::vector<Region> regions;
+  {
+    size_t num_tris = 0, num_regions = 0, num_new = 0;
+    for (const FaceBlock& blk : blocks) {
+      if (blk.error) std::rethrow_exception(blk.error);
+      num_tris += blk.tris.size(), num_regions += blk.regions.size(), num_new += blk.new_pos.size();
+    }
+    tris.reserve(num_tris);
+    regions.reserve(num_regions);
+    gpos.reserve(gpos.size() + num_new);
+    recipe.reserve(recipe.size() + num_new);
+    for (FaceBlock& blk : blocks) {
+      const uint32_t region_offset = uint32_t(regions.size());
+      const uint32_t vertex_offset = uint32_t(gpos.size()) - base_ng;
+      for (OutTriangle t : blk.tris) {
+        for (uint32_t& g : t.g)
+          if (g >= base_ng) g += vertex_offset;
+        t.region += region_offset;
+        tris.push_back(t);
+      }
+      regions.insert(regions.end(), blk.regions.begin(), blk.regions.end());
+      gpos.insert(gpos.end(), blk.new_pos.begin(), blk.new_pos.end());
+      recipe.insert(recipe.end(), blk.new_recipe.begin(), blk.new_recipe.end());
+      const CutResult::Stats& bs = blk.stats;
+      out.stats.skipped_faces += bs.skipped_faces;
+      out.stats.cut_faces += bs.cut_faces;
+      out.stats.regions += bs.regions;
+      out.stats.constraint_vertices += bs.constraint_vertices;
+      out.stats.steiner_points += bs.steiner_points;
+      out.stats.failed_faces += bs.failed_faces;
+      blk = FaceBlock{};  // free as we go
     }
   }
 
@@ -477,12 +541,14 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     }
     std::vector<double> vals(pts.size());
     std::vector<Vec3> grads(pts.size());
-    const size_t batch = 4096;
-    for (size_t s = 0; s < pts.size(); s += batch) {
-      size_t n = std::min(batch, pts.size() - s);
-      field.evaluate({pts.data() + s, n}, {faces.data() + s, n}, {vals.data() + s, n},
-                     {grads.data() + s, n});
-    }
+    const size_t batch = 1024;
+    parallel_for((pts.size() + batch - 1) / batch, [&](size_t b0, size_t b1) {
+      for (size_t b = b0; b < b1; ++b) {
+        const size_t s = b * batch, n = std::min(batch, pts.size() - s);
+        field.evaluate({pts.data() + s, n}, {faces.data() + s, n}, {vals.data() + s, n},
+                       {grads.data() + s, n});
+      }
+    }, par);
     for (size_t i = 0; i < which.size(); ++i) {
       const uint32_t r = which[i];
       if (!std::isfinite(vals[i])) continue;

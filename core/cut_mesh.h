@@ -64,8 +64,11 @@ struct CutOptions {
                                    ///< split face's triangulation.
   int refine_passes = 3;           ///< Rounds of that refinement (each inserts the
                                    ///< circumcentres of all thin triangles at once).
+  unsigned threads = 0;            ///< 0 = all threads of the pool; 1 = run inline. The
+                                   ///< output does not depend on it.
+  ThreadPool* pool = nullptr;      ///< nullptr = the process-wide default pool.
   const std::atomic<bool>* cancel = nullptr;  ///< If set and becomes true: throws Cancelled
-                                              ///< (checked every 1024 faces).
+                                              ///< (checked between blocks of 256 faces).
 };
 
 struct CutResult {

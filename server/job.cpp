@@ -324,6 +324,7 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
     check_cancel(cancel);
     sink.progress("cut", 0, 1);
     CutOptions cut_opts;  // the CLI's defaults
+    cut_opts.pool = &pool;
     cut_opts.cancel = &cancel;
     cut = cut_mesh(mesh, result, *field, cut_opts);
     t_cut = lap();

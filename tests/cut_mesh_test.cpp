@@ -1,6 +1,7 @@
 // Invariants of cutting a mesh along its isolines: area, band membership,
 // conformity, topology, attributes and robustness.
 #include "core/cut_mesh.h"
+#include "core/parallel.h"
 
 #include <gtest/gtest.h>
 
@@ -217,6 +218,31 @@ TEST(CutMesh, SeveralIsovaluesGiveOneMoreBandThanIsovalues) {
     const long chi = long(m.num_vertices()) - long(edge_counts(m).size()) + long(m.num_faces());
     EXPECT_EQ(chi, 0) << "band " << b;
   }
+}
+
+TEST(CutMesh, OutputIsIdenticalForOneAndSeveralThreads) {
+  // Enough faces for many blocks, several pieces per face, Steiner points.
+  TriangleMesh sphere = make_icosphere(5);
+  auto field = make_expression_field("sin(7*x) * cos(5*y) + z");
+  const std::vector<double> isovalues = {-0.4, 0, 0.3, 0.8};
+  IsolineResult iso = extract_isolines(sphere, *field, isovalues);
+  CutOptions one, many;
+  one.threads = 1;
+  one.seam_mesh = many.seam_mesh = true;
+  ThreadPool pool(4);
+  many.pool = &pool;
+  CutResult a = cut_mesh(sphere, iso, *field, one), b = cut_mesh(sphere, iso, *field, many);
+  ASSERT_EQ(a.bands.size(), b.bands.size());
+  for (size_t k = 0; k < a.bands.size(); ++k) {
+    EXPECT_EQ(a.bands[k].positions, b.bands[k].positions) << "band " << k;
+    EXPECT_EQ(a.bands[k].triangles, b.bands[k].triangles) << "band " << k;
+    EXPECT_EQ(a.band_original_vertex[k], b.band_original_vertex[k]) << "band " << k;
+  }
+  EXPECT_EQ(a.seam_face_band, b.seam_face_band);
+  EXPECT_EQ(a.stats.cut_faces, b.stats.cut_faces);
+  EXPECT_EQ(a.stats.steiner_points, b.stats.steiner_points);
+  EXPECT_EQ(a.stats.min_angle_degrees, b.stats.min_angle_degrees);
+  EXPECT_GT(a.stats.cut_faces, 1000u);
 }
 
 TEST(CutMesh, SeveralPiecesInOneFaceAreAllCut) {

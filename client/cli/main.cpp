@@ -1096,7 +1096,9 @@ int run_slice(const JobSpec& spec) {
     throw IoError("--out-dir: cannot create " + in_quotes(spec.out_dir));
   if (!spec.stats_path.empty()) check_output_directory("--stats", spec.stats_path);
   JobOutcome job = run_local(spec);
-  CutResult cut = cut_mesh(job.mesh, job.result, *job.field);
+  CutOptions cut_opts;
+  cut_opts.threads = spec.threads;
+  CutResult cut = cut_mesh(job.mesh, job.result, *job.field, cut_opts);
   const std::string dir = spec.out_dir + "/";
   std::vector<std::string> written = write_bands(spec, cut.bands);
   write_polylines_obj(job.result, dir + "isolines.obj");
