@@ -8,6 +8,8 @@
 #include <CGAL/Triangulation_face_base_with_info_2.h>
 #include <CGAL/Triangulation_vertex_base_with_info_2.h>
 
+#include <algorithm>
+
 
 namespace isoslice {
 
@@ -74,8 +76,13 @@ PowerChains power_bisector_chains(std::span<const PowerSite> sites) {
     int i = eit->second;
     if (rt.is_infinite(f) || rt.is_infinite(f->neighbor(i))) continue;  // hull edge
     auto u = f->vertex(Rt::cw(i)), v = f->vertex(Rt::ccw(i));
-    if (sign_of(u) == sign_of(v)) out.same_sign_chords.emplace_back(u->info(), v->info());
+    if (sign_of(u) == sign_of(v))
+      out.same_sign_chords.emplace_back(std::min(u->info(), v->info()), std::max(u->info(), v->info()));
   }
+  // The edge iterator reports an edge from whichever of its two faces has
+  // the lower address, so its order and direction depend on the heap: sort,
+  // so that the chords (and what is sampled along them) do not.
+  std::sort(out.same_sign_chords.begin(), out.same_sign_chords.end());
 
   const size_t max_steps = 4 * rt.number_of_faces() + 8;
   // Open chains start at infinite faces whose hull edge goes from + to -.

@@ -47,7 +47,7 @@ struct PowerChains {
   /// in counter-clockwise order; a hull edge skips the hidden sites between.
   std::vector<std::pair<uint32_t, uint32_t>> hull_edges;
   /// Interior edges of the triangulation joining two sites of the same sign,
-  /// as site indices. The diagram asserts that the region of that sign is
+  /// as site indices (lower first), sorted. The diagram asserts that the region of that sign is
   /// connected along them; sampling f on them tests that claim.
   std::vector<std::pair<uint32_t, uint32_t>> same_sign_chords;
 };

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <memory>
 #include <random>
 #include <thread>
 
@@ -427,6 +428,42 @@ TEST(MeshDistanceTiming, ReportsBuildTimeAndQueryRate) {
     ++measured;
   }
   if (measured == 0) GTEST_SKIP() << "data/meshes is empty (run sh deploy/fetch-meshes.sh)";
+}
+
+}  // namespace
+}  // namespace isoslice
+
+namespace isoslice {
+namespace {
+
+// Faces with several pieces sample f along the power diagram's chords. The
+// chords once came in the order of CGAL's edge iterator, which depends on
+// heap addresses, so a second extraction in the same process could differ.
+TEST(MeshDistance, RepeatedExtractionInOneProcessIsBitIdentical) {
+  const TriangleMesh mesh = make_icosphere(3);
+  const TriangleMesh ref = make_torus(0.7, 0.2, 24, 12);
+  const std::vector<double> isos = {0.1, 0.35};
+  IsolineOptions o;
+  o.threads = 1;
+  MeshDistanceField sdf(ref);
+  const IsolineResult first = extract_isolines(mesh, sdf, isos, o);
+  ASSERT_GT(first.polylines.size(), 10u);
+  std::vector<std::unique_ptr<int[]>> heap_noise;  // shift later allocations
+  for (int round = 0; round < 3; ++round) {
+    heap_noise.emplace_back(new int[1000 * (round + 1)]);
+    MeshDistanceField fresh(ref);
+    for (const Field* f : {static_cast<const Field*>(&sdf), static_cast<const Field*>(&fresh)}) {
+      const IsolineResult again = extract_isolines(mesh, *f, isos, o);
+      EXPECT_EQ(again.stats.field_evaluations, first.stats.field_evaluations);
+      ASSERT_EQ(again.polylines.size(), first.polylines.size());
+      for (size_t i = 0; i < first.polylines.size(); ++i) {
+        ASSERT_EQ(again.polylines[i].points.size(), first.polylines[i].points.size()) << "polyline " << i;
+        EXPECT_TRUE(std::equal(first.polylines[i].points.begin(), first.polylines[i].points.end(),
+                               again.polylines[i].points.begin()))
+            << "polyline " << i << ", round " << round;
+      }
+    }
+  }
 }
 
 }  // namespace

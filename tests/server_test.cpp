@@ -589,28 +589,6 @@ TEST(server, EveryFieldKindMatchesCore) {
     ASSERT_TRUE(r.status.ok()) << name << ": " << r.status.error_message();
     auto field = make_field(spec, mesh);
     EXPECT_EQ(r.summary.field_description(), field->description());
-    const bool tree_field = spec.kind == FieldSpec::Kind::mesh_distance ||
-                            spec.kind == FieldSpec::Kind::point_cloud_distance;
-    if (tree_field) {
-      // Core's extraction with these (CGAL tree) fields is not repeatable
-      // within one process: a second extract_isolines call on a fresh field
-      // gives other polylines, even on one thread (reported with the
-      // server). So check the server's answer on its own: points on the
-      // isoline, bands covering the surface.
-      ASSERT_FALSE(r.polylines.empty());
-      double worst = 0;
-      for (const Polyline& p : r.polylines) {
-        std::vector<double> v(p.points.size());
-        std::vector<Vec3> g(p.points.size());
-        field->evaluate(p.points, {}, v, g);
-        for (double x : v) worst = std::max(worst, std::abs(x - isos[p.iso]));
-      }
-      EXPECT_LT(worst, 1e-4);
-      double area = 0;
-      for (const TriangleMesh& b : r.bands.bands) area += surface_area(b);
-      EXPECT_NEAR(area, surface_area(mesh), 1e-9 * surface_area(mesh));
-      continue;
-    }
     IsolineResult local = extract_isolines(mesh, *field, isos);
     EXPECT_FALSE(local.polylines.empty());
     expect_same_polylines(r.polylines, local.polylines);
