@@ -504,6 +504,78 @@ TEST(VertexValuesAccuracy, CubicIsMoreAccurateOnAnIcosphere) {
   EXPECT_GE(lin / given, 10);
 }
 
+// Data that lives on a curved surface: g on the smooth surface, carried to
+// the flat faces along the surface normals (a(p) = g(closest point of the
+// smooth surface)), so its normal derivative is 0 there. The true isoline on
+// the mesh is {a = c}; that is what per-vertex samples of a surface quantity
+// describe, and the fit's tangential gradients are then what the cubic needs.
+// (A 3D field restricted to the surface is another matter: its normal
+// derivative cannot be told from the curvature, see the test above.)
+double surface_function_error(const TriangleMesh& m, const std::function<Vec3(Vec3)>& project,
+                              const std::vector<double>& isos, const Field& field) {
+  const auto g = [](Vec3 q) { return std::sin(2 * q.x) * std::cos(q.y) + 0.5 * q.z; };
+  const auto a = [&](Vec3 p) { return g(project(p)); };
+  const auto grad = [&](Vec3 p) {  // central differences: the truth, not the method
+    const double h = 1e-6;
+    return Vec3{(a(p + Vec3{h, 0, 0}) - a(p - Vec3{h, 0, 0})) / (2 * h),
+                (a(p + Vec3{0, h, 0}) - a(p - Vec3{0, h, 0})) / (2 * h),
+                (a(p + Vec3{0, 0, h}) - a(p - Vec3{0, 0, h})) / (2 * h)};
+  };
+  IsolineOptions opts;
+  opts.refine_tolerance = 1e-12;
+  opts.tolerance = 1e-7;
+  const IsolineResult r = extract_isolines(m, field, isos, opts);
+  EXPECT_FALSE(r.polylines.empty());
+  double worst = 0;
+  for (const Polyline& pl : r.polylines)
+    for (size_t i = 0; i < pl.points.size(); ++i) {
+      const size_t f = pl.faces[i];
+      if (f == kNoFace) continue;
+      const Vec3 n = face_normal(m, f);
+      Vec3 q = pl.points[i];
+      for (int it = 0; it < 30; ++it) {
+        const Vec3 gt = tangential(grad(q), n);
+        q = q - ((a(q) - isos[pl.iso]) / norm2(gt)) * gt;
+      }
+      worst = std::max(worst, norm(q - pl.points[i]));
+    }
+  return worst;
+}
+
+TEST(VertexValuesAccuracy, CubicWithEstimatedGradientsIsTenTimesMoreAccurateForSurfaceData) {
+  const auto g = [](Vec3 q) { return std::sin(2 * q.x) * std::cos(q.y) + 0.5 * q.z; };
+  struct Case {
+    std::string name;
+    TriangleMesh mesh;
+    std::function<Vec3(Vec3)> project;
+    std::vector<double> isos;
+  };
+  const double R = 0.7, r = 0.3;
+  const auto onto_sphere = [](Vec3 p) { return (1 / norm(p)) * p; };
+  const auto onto_torus = [=](Vec3 p) {
+    const double rho = std::hypot(p.x, p.y);
+    const Vec3 c{R * p.x / rho, R * p.y / rho, 0};
+    return c + (r / norm(p - c)) * (p - c);
+  };
+  std::vector<Case> cases;
+  cases.push_back({"icosphere(3), 1280 faces", make_icosphere(3), onto_sphere, {-0.3, 0.2}});
+  cases.push_back({"icosphere(4), 5120 faces", make_icosphere(4), onto_sphere, {-0.3, 0.2}});
+  cases.push_back({"torus R=0.7 r=0.3, 48x24, 2304 faces", make_torus(R, r, 48, 24), onto_torus,
+                   {-0.3, 0.2}});
+  for (const Case& k : cases) {
+    std::vector<double> values(k.mesh.num_vertices());
+    for (size_t v = 0; v < values.size(); ++v) values[v] = g(k.project(k.mesh.vertex(v)));
+    const double lin = surface_function_error(
+        k.mesh, k.project, k.isos, VertexValuesField(k.mesh, values, {}, with(Interp::linear)));
+    const double est = surface_function_error(
+        k.mesh, k.project, k.isos, VertexValuesField(k.mesh, values, {}, with(Interp::cubic)));
+    std::printf("%s, surface data sin(2x)cos(y) + z/2, max distance: linear %.3e, cubic with "
+                "estimated gradients %.3e (%.1fx)\n",
+                k.name.c_str(), lin, est, lin / est);
+    EXPECT_GE(lin / est, 10) << k.name;
+  }
+}
+
 // ---------------------------------------------------------------------------
 // Bad input and the reader.
 
