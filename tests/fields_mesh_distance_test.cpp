@@ -333,6 +333,12 @@ TEST(MeshDistance, BadInputThrowsWithUsefulMessage) {
   m = message([&] { MeshDistanceField f(flat, named); });
   EXPECT_TRUE(has(m, "InvalidInput") && has(m, "flat.obj") && has(m, "all 2 faces") && has(m, "degenerate")) << m;
 
+  TriangleMesh huge;  // a real triangle, but too large for the predicates
+  huge.positions = {0, 0, 0, 1e300, 0, 0, 0, 1e300, 0};
+  huge.triangles = {0, 1, 2};
+  m = message([&] { MeshDistanceField f(huge); });
+  EXPECT_TRUE(has(m, "InvalidInput") && has(m, "vertex 1") && has(m, "beyond +-1e30")) << m;
+
   TriangleMesh bad_index = flat;
   bad_index.triangles = {0, 1, 7};
   m = message([&] { MeshDistanceField f(bad_index); });

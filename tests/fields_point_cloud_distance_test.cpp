@@ -268,6 +268,8 @@ TEST(PointCloudDistance, BadInputThrowsWithUsefulMessage) {
     PointCloudDistanceField f({{0, 0, 0}, {1, 2, 3}, {0, std::nan(""), 0}});
   });
   EXPECT_TRUE(has(m, "InvalidInput") && has(m, "point 2") && has(m, "non-finite")) << m;
+  m = message([] { PointCloudDistanceField f({{0, 0, 0}, {0, 0, 1e300}}); });
+  EXPECT_TRUE(has(m, "InvalidInput") && has(m, "point 1") && has(m, "beyond +-1e30")) << m;
   m = message([] { load_point_cloud_distance_field(data_path("udf_nan.xyz")); });
   EXPECT_TRUE(has(m, "InvalidInput") && has(m, "udf_nan.xyz") && has(m, "point 2") &&
               has(m, "line 3"))

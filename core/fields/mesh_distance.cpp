@@ -237,6 +237,7 @@ MeshDistanceField::MeshDistanceField(const TriangleMesh& reference, MeshDistance
     throw InvalidInput(name + ": leaf_size must be >= 1 (got " + std::to_string(opts.leaf_size) + ")");
   try {
     validate_mesh(reference);
+    check_coordinate_range(reference);  // the AABB tree's predicates would overflow
   } catch (const InvalidInput& e) {
     throw InvalidInput(name + ": " + e.what());
   }

@@ -183,6 +183,10 @@ PointCloudDistanceField::PointCloudDistanceField(std::vector<Vec3> points,
     if (!is_finite(points[i]))
       throw InvalidInput(name + ": point " + std::to_string(i) + " has a non-finite coordinate " +
                          coords(points[i]));
+    else if (std::max({std::abs(points[i].x), std::abs(points[i].y), std::abs(points[i].z)}) >
+             kMaxGeometricCoordinate)
+      throw InvalidInput(name + ": point " + std::to_string(i) + " has a coordinate beyond +-1e30 " +
+                         coords(points[i]) + " (the k-d tree's distances would overflow)");
   impl_ = std::make_unique<Impl>(opts);
   impl_->points.reserve(points.size());
   for (Vec3 p : points) impl_->points.emplace_back(p.x, p.y, p.z);
