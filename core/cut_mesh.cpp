@@ -56,6 +56,7 @@ struct Region {
   Vec3 probe;     // point where the field checks the band
   int orient_band = -1;
   bool conflict = false;
+  int band = -1;  // decided: orientation, else the field at the probe
 };
 
 uint64_t edge_key(uint32_t a, uint32_t b) {
@@ -112,18 +113,12 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     return iso < iso_rank.size() ? iso_rank[iso] : -1;
   };
 
-  // Global vertices: [0, nv) originals, then one per edge crossing, then new points.
-  std::vector<Vec3> gpos;
-  std::vector<Recipe> recipe;
-  gpos.reserve(nv + isolines.crossings.size());
-  recipe.reserve(nv + isolines.crossings.size());
-  for (size_t v = 0; v < nv; ++v) {
-    gpos.push_back(mesh.vertex(v));
-    Recipe r;
-    r.v[0] = uint32_t(v);
-    r.w[0] = 1;
-    recipe.push_back(r);
-  }
+  // Output vertex ids: [0, nv) the input vertices (positions and attributes
+  // read from the mesh), then one per edge crossing, then the points the cut
+  // creates; extra_pos / extra_recipe hold the latter two at id - nv.
+  std::vector<Vec3> extra_pos;
+  std::vector<Recipe> extra_recipe;
+  auto output_position = [&](uint32_t g) { return g < nv ? mesh.vertex(g) : extra_pos[g - nv]; };
   std::vector<uint32_t> crossing_gid(isolines.crossings.size(), kNoFace);
   std::unordered_map<uint64_t, std::vector<uint32_t>> edge_crossings;
   // Vertices of edges with crossings: faces without one skip the lookups.
@@ -142,12 +137,12 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
                          std::to_string(c.edge) + " of " + std::to_string(isolines.edges.size()));
     const Edge& e = isolines.edges[c.edge];
     if (e.v0 >= nv || e.v1 >= nv) throw InvalidInput("cut_mesh: isolines do not fit the mesh");
-    crossing_gid[i] = uint32_t(gpos.size());
-    gpos.push_back(c.position);
+    crossing_gid[i] = uint32_t(nv + extra_pos.size());
+    extra_pos.push_back(c.position);
     Recipe r;
     r.v = {e.v0, e.v1, kNoFace};
     r.w = {1 - c.t, c.t, 0};
-    recipe.push_back(r);
+    extra_recipe.push_back(r);
     edge_crossings[edge_key(e.v0, e.v1)].push_back(uint32_t(i));
     near_crossing[e.v0] = near_crossing[e.v1] = 1;
   }
@@ -170,10 +165,10 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
   // Every face on its own, in fixed blocks of faces written to their own
   // slots; the blocks are joined in face order, so vertex and region ids come
   // out as a serial run would give them, for any number of threads.
-  const uint32_t base_ng = uint32_t(gpos.size());
+  const uint32_t base_ng = uint32_t(nv + extra_pos.size());
   struct FaceBlock {
     std::vector<OutTriangle> tris;  // regions block-local; new vertices base_ng + block-local
-    std::vector<Region> regions;
+    std::vector<Region> regions;    // with their band, decided in the block
     std::vector<Vec3> new_pos;
     std::vector<Recipe> new_recipe;
     CutResult::Stats stats;          // the counters only
@@ -183,7 +178,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
   std::vector<FaceBlock> blocks((nf + kBlockFaces - 1) / kBlockFaces);
 
   auto cut_face = [&](size_t f, FaceBlock& blk) {
-    auto position_of = [&](uint32_t g) { return g < base_ng ? gpos[g] : blk.new_pos[g - base_ng]; };
+    auto position_of = [&](uint32_t g) { return g < base_ng ? output_position(g) : blk.new_pos[g - base_ng]; };
     const uint32_t cv[3] = {mesh.corner(f, 0), mesh.corner(f, 1), mesh.corner(f, 2)};
     const Vec3 p[3] = {mesh.vertex(cv[0]), mesh.vertex(cv[1]), mesh.vertex(cv[2])};
     // Crossings on each local edge k (corner k -> k+1), sorted along it.
@@ -474,6 +469,36 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     }
   };
 
+  // Each region's band: from the orientation of the pieces that bound it,
+  // checked (or, where no piece bounds it, decided) by f at its probe point.
+  // Done per block, so the probes stay small and are evaluated in parallel.
+  auto decide_bands = [&](FaceBlock& blk) {
+    thread_local std::vector<Vec3> pts;
+    thread_local std::vector<uint32_t> faces, which;
+    thread_local std::vector<double> vals;
+    thread_local std::vector<Vec3> grads;
+    pts.clear(), faces.clear(), which.clear();
+    for (uint32_t r = 0; r < blk.regions.size(); ++r) {
+      Region& reg = blk.regions[r];
+      if (reg.orient_band >= 0 && !reg.conflict) reg.band = reg.orient_band;
+      if (reg.orient_band < 0 || reg.conflict || opts.check_with_field) {
+        pts.push_back(reg.probe);
+        faces.push_back(reg.face);
+        which.push_back(r);
+      }
+    }
+    vals.resize(pts.size());
+    grads.resize(pts.size());
+    field.evaluate(pts, faces, vals, grads);
+    for (size_t i = 0; i < which.size(); ++i) {
+      Region& reg = blk.regions[which[i]];
+      if (!std::isfinite(vals[i])) continue;
+      const int fb = band_of_value(vals[i]);
+      if (reg.band < 0) reg.band = fb;
+      else if (reg.band != fb) ++blk.stats.band_mismatches;
+    }
+  };
+
   ParallelOptions par;
   par.pool = opts.pool;
   par.max_threads = opts.threads;
@@ -485,36 +510,35 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
       const size_t f_end = std::min(nf, (b + 1) * kBlockFaces);
       try {
         for (size_t f = b * kBlockFaces; f < f_end; ++f) cut_face(f, blk);
+        decide_bands(blk);
       } catch (...) {
         blk.error = std::current_exception();
       }
     }
   }, par);
 
-  std::vector<OutTriangle> tris;
-  std::vector<Region> regions;
+  // The blocks stay where they are (copying them into one array would cost
+  // more than the rest of the cut for one isovalue): their new-vertex ids are
+  // shifted in place to global ones, and only the new vertices, few, are
+  // appended to the extra vertices.
   {
-    size_t num_tris = 0, num_regions = 0, num_new = 0;
+    size_t num_new = 0;
     for (const FaceBlock& blk : blocks) {
       if (blk.error) std::rethrow_exception(blk.error);
-      num_tris += blk.tris.size(), num_regions += blk.regions.size(), num_new += blk.new_pos.size();
+      num_new += blk.new_pos.size();
     }
-    tris.reserve(num_tris);
-    regions.reserve(num_regions);
-    gpos.reserve(gpos.size() + num_new);
-    recipe.reserve(recipe.size() + num_new);
+    extra_pos.reserve(extra_pos.size() + num_new);
+    extra_recipe.reserve(extra_recipe.size() + num_new);
     for (FaceBlock& blk : blocks) {
-      const uint32_t region_offset = uint32_t(regions.size());
-      const uint32_t vertex_offset = uint32_t(gpos.size()) - base_ng;
-      for (OutTriangle t : blk.tris) {
-        for (uint32_t& g : t.g)
-          if (g >= base_ng) g += vertex_offset;
-        t.region += region_offset;
-        tris.push_back(t);
-      }
-      regions.insert(regions.end(), blk.regions.begin(), blk.regions.end());
-      gpos.insert(gpos.end(), blk.new_pos.begin(), blk.new_pos.end());
-      recipe.insert(recipe.end(), blk.new_recipe.begin(), blk.new_recipe.end());
+      const uint32_t vertex_offset = uint32_t(nv + extra_pos.size()) - base_ng;
+      if (vertex_offset != 0)
+        for (OutTriangle& t : blk.tris)
+          for (uint32_t& g : t.g)
+            if (g >= base_ng) g += vertex_offset;
+      extra_pos.insert(extra_pos.end(), blk.new_pos.begin(), blk.new_pos.end());
+      extra_recipe.insert(extra_recipe.end(), blk.new_recipe.begin(), blk.new_recipe.end());
+      std::vector<Vec3>().swap(blk.new_pos);
+      std::vector<Recipe>().swap(blk.new_recipe);
       const CutResult::Stats& bs = blk.stats;
       out.stats.skipped_faces += bs.skipped_faces;
       out.stats.cut_faces += bs.cut_faces;
@@ -522,39 +546,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
       out.stats.constraint_vertices += bs.constraint_vertices;
       out.stats.steiner_points += bs.steiner_points;
       out.stats.failed_faces += bs.failed_faces;
-      blk = FaceBlock{};  // free as we go
-    }
-  }
-
-  // Field at the probes of the regions that need (or check) it.
-  std::vector<int> region_band(regions.size(), -1);
-  {
-    std::vector<Vec3> pts;
-    std::vector<uint32_t> faces, which;
-    for (size_t r = 0; r < regions.size(); ++r) {
-      if (regions[r].orient_band >= 0 && !regions[r].conflict) region_band[r] = regions[r].orient_band;
-      if (regions[r].orient_band < 0 || regions[r].conflict || opts.check_with_field) {
-        pts.push_back(regions[r].probe);
-        faces.push_back(regions[r].face);
-        which.push_back(uint32_t(r));
-      }
-    }
-    std::vector<double> vals(pts.size());
-    std::vector<Vec3> grads(pts.size());
-    const size_t batch = 1024;
-    parallel_for((pts.size() + batch - 1) / batch, [&](size_t b0, size_t b1) {
-      for (size_t b = b0; b < b1; ++b) {
-        const size_t s = b * batch, n = std::min(batch, pts.size() - s);
-        field.evaluate({pts.data() + s, n}, {faces.data() + s, n}, {vals.data() + s, n},
-                       {grads.data() + s, n});
-      }
-    }, par);
-    for (size_t i = 0; i < which.size(); ++i) {
-      const uint32_t r = which[i];
-      if (!std::isfinite(vals[i])) continue;
-      const int fb = band_of_value(vals[i]);
-      if (region_band[r] < 0) region_band[r] = fb;
-      else if (region_band[r] != fb) ++out.stats.band_mismatches;
+      out.stats.band_mismatches += bs.band_mismatches;
     }
   }
 
@@ -562,40 +554,55 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
   out.sorted_isovalues = sorted;
   out.bands.resize(num_bands);
   out.band_original_vertex.resize(num_bands);
-  const size_t ng = gpos.size();
+  const size_t ng = nv + extra_pos.size();
   std::vector<uint32_t> local(ng, kNoFace);
-  std::vector<std::vector<uint32_t>> band_tris(num_bands);
-  for (size_t i = 0; i < tris.size(); ++i) {
-    int b = region_band[tris[i].region];
-    if (b < 0) {
-      ++out.stats.skipped_faces;
-      continue;
-    }
-    band_tris[b].push_back(uint32_t(i));
+  std::vector<std::vector<const OutTriangle*>> band_tris(num_bands);
+  {
+    std::vector<size_t> band_size(num_bands, 0);
+    for (const FaceBlock& blk : blocks)
+      for (const OutTriangle& t : blk.tris) {
+        const int b = blk.regions[t.region].band;
+        if (b >= 0) ++band_size[b];
+        else ++out.stats.skipped_faces;
+      }
+    for (size_t b = 0; b < num_bands; ++b) band_tris[b].reserve(band_size[b]);
+    for (const FaceBlock& blk : blocks)
+      for (const OutTriangle& t : blk.tris)
+        if (const int b = blk.regions[t.region].band; b >= 0) band_tris[b].push_back(&t);
   }
   double min_angle_sine = 1;
   for (size_t b = 0; b < num_bands; ++b) {
     TriangleMesh& m = out.bands[b];
     std::vector<uint32_t>& orig = out.band_original_vertex[b];
+    // The band's vertices in increasing global id: mark, then one scan
+    // (cheaper than sorting them).
+    size_t num_used = 0;
+    for (const OutTriangle* t : band_tris[b])
+      for (uint32_t g : t->g)
+        if (local[g] == kNoFace) local[g] = 0, ++num_used;
     std::vector<uint32_t> used;
-    for (uint32_t i : band_tris[b])
-      for (uint32_t g : tris[i].g)
-        if (local[g] == kNoFace) {
-          local[g] = 0;
-          used.push_back(g);
-        }
-    std::sort(used.begin(), used.end());
-    for (size_t j = 0; j < used.size(); ++j) local[used[j]] = uint32_t(j);
+    used.reserve(num_used);
+    for (uint32_t g = 0; g < ng; ++g)
+      if (local[g] != kNoFace) {
+        local[g] = uint32_t(used.size());
+        used.push_back(g);
+      }
+    orig.reserve(used.size());
     m.positions.reserve(3 * used.size());
     for (uint32_t g : used) {
-      m.positions.insert(m.positions.end(), {gpos[g].x, gpos[g].y, gpos[g].z});
+      const Vec3 x = output_position(g);
+      m.positions.insert(m.positions.end(), {x.x, x.y, x.z});
       orig.push_back(g < nv ? g : kNoFace);
     }
     auto interp = [&](const auto& src, int dim, auto& dst) {
       if (src.empty()) return;
       dst.reserve(dim * used.size());
       for (uint32_t g : used) {
-        const Recipe& r = recipe[g];
+        if (g < nv) {  // an input vertex keeps its attributes
+          for (int d = 0; d < dim; ++d) dst.push_back(src[size_t(dim) * g + d]);
+          continue;
+        }
+        const Recipe& r = extra_recipe[g - nv];
         for (int d = 0; d < dim; ++d) {
           double s = 0;
           for (int k = 0; k < 3; ++k)
@@ -614,11 +621,12 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     interp(mesh.uvs, 2, m.uvs);
     interp(mesh.colors, 4, m.colors);
     m.triangles.reserve(3 * band_tris[b].size());
-    for (uint32_t i : band_tris[b]) {
-      const auto& g = tris[i].g;
+    for (const OutTriangle* t : band_tris[b]) {
+      const auto& g = t->g;
       m.triangles.insert(m.triangles.end(), {local[g[0]], local[g[1]], local[g[2]]});
       min_angle_sine =
-          std::min(min_angle_sine, triangle_min_angle_sine(gpos[g[0]], gpos[g[1]], gpos[g[2]]));
+          std::min(min_angle_sine, triangle_min_angle_sine(output_position(g[0]), output_position(g[1]),
+                                                      output_position(g[2])));
     }
     for (uint32_t g : used) local[g] = kNoFace;
     out.stats.faces_out += m.num_faces();
