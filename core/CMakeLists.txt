@@ -4,6 +4,7 @@
 # library link only this; the client writes a sharded job's merged stats.
 add_library(isoslice_base STATIC
   mesh.cpp
+  allocator.cpp
   parallel.cpp
   mesh_io.cpp
   shapes.cpp

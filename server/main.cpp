@@ -30,6 +30,7 @@
 #include <string>
 #include <thread>
 
+#include "core/allocator.h"
 #include "core/parallel.h"
 #include "server/admission.h"
 #include "server/mesh_cache.h"
@@ -275,6 +276,7 @@ int main(int argc, char** argv) {
   usage.version_string = [] { return std::string("isoslice-server " ISOSLICE_VERSION "\n"); };
   absl::SetFlagsUsageConfig(usage);
   absl::ParseCommandLine(argc, argv);
+  isoslice::retain_freed_memory();  // one job after another: reuse, do not refault
   try {
     return run();
   } catch (const std::invalid_argument& e) {

@@ -33,6 +33,7 @@
 
 #include "client/client.h"
 #include "client/render.h"
+#include "core/allocator.h"
 #include "core/cut_mesh.h"
 #include "core/errors.h"
 #include "core/fields/builtins.h"
@@ -1319,6 +1320,7 @@ int fail(int code, std::string_view kind, std::string_view what) {
 
 int main(int argc, char** argv) {
   using namespace isoslice;
+  retain_freed_memory();  // the cut reuses what the extraction freed
   std::vector<std::string_view> args(argv + 1, argv + argc);
   try {
     return run(args);

@@ -26,6 +26,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/allocator.h"
 #include "core/cut_mesh.h"
 #include "core/fields/builtins.h"
 #include "core/fields/geodesic.h"
@@ -1038,6 +1039,9 @@ Table cut_table(const Args& args) {
 }
 
 int main(int argc, char** argv) {
+  // As the server and the CLI do: repeated runs reuse freed memory rather
+  // than faulting it in again (costly on VMs, see core/allocator.h).
+  isoslice::retain_freed_memory();
   Args args = parse_args(argc, argv);
   Bench bench(args);
   const bool do2 = args.cases == "all" || args.cases == "table2";
@@ -1049,7 +1053,8 @@ int main(int argc, char** argv) {
   std::printf("# isoslice benchmark\n\n");
   std::printf("repeat=%d (medians), threads=%u (0 = all: %u hardware threads), quick=%s, cases=%s, "
               "data=%s. Meshes normalized into [-1,1]^3. E_avg/E_max: |f - c| over 8 points "
-              "per output segment, x1e3 as in the paper.\n\n",
+              "per output segment, x1e3 as in the paper. Freed memory is kept for reuse "
+              "(retain_freed_memory, as in the server and the CLI).\n\n",
               args.repeat, args.threads, std::thread::hardware_concurrency(),
               args.quick ? "yes" : "no", args.cases.c_str(), args.data.c_str());
   std::fflush(stdout);

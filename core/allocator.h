@@ -1,0 +1,26 @@
+// Process-wide allocator tuning for programs that run many jobs.
+#pragma once
+
+#include <cstddef>
+
+namespace isoslice {
+
+struct AllocatorOptions {
+  /// Freed memory up to this much is kept for reuse instead of being handed
+  /// back to the kernel (glibc M_TRIM_THRESHOLD, all arenas).
+  size_t keep_free_bytes = size_t{512} << 20;
+  /// Blocks below this size come from the heap rather than their own mmap,
+  /// which would be unmapped on free (glibc M_MMAP_THRESHOLD; fixed, so it
+  /// no longer adapts).
+  size_t mmap_threshold_bytes = size_t{32} << 20;  // glibc's maximum on 64-bit
+};
+
+/// Makes freed memory stay in the process for the next job. glibc otherwise
+/// trims arenas (madvise) and unmaps large blocks after every job, and the
+/// next job faults every page in again: on virtual machines a page fault
+/// costs microseconds, and with small jobs that was a third of the server's
+/// time. The peak (VmHWM) is unchanged; the resident size stays near it
+/// between jobs. Returns false where the C library offers no such control.
+bool retain_freed_memory(const AllocatorOptions& opts = {});
+
+}  // namespace isoslice
