@@ -461,6 +461,33 @@ TEST(VertexValuesAccuracy, CubicIsTenTimesMoreAccurateOnATrigonometricField) {
   }
 }
 
+// Largest distance from the extracted points to the true isoline {f = c} on
+// the flat faces, by Newton in each point's face plane.
+double max_face_plane_distance(const TriangleMesh& m, const Field& field,
+                               const std::vector<double>& isos,
+                               const std::function<double(Vec3)>& f,
+                               const std::function<Vec3(Vec3)>& grad) {
+  IsolineOptions opts;
+  opts.refine_tolerance = 1e-12;
+  opts.tolerance = 1e-7;
+  const IsolineResult r = extract_isolines(m, field, isos, opts);
+  EXPECT_FALSE(r.polylines.empty());
+  double worst = 0;
+  for (const Polyline& pl : r.polylines)
+    for (size_t i = 0; i < pl.points.size(); ++i) {
+      const size_t face = pl.faces[i];
+      if (face == kNoFace) continue;
+      const Vec3 n = face_normal(m, face);
+      Vec3 q = pl.points[i];
+      for (int it = 0; it < 30; ++it) {
+        const Vec3 g = tangential(grad(q), n);
+        q = q - ((f(q) - isos[pl.iso]) / norm2(g)) * g;
+      }
+      worst = std::max(worst, norm(q - pl.points[i]));
+    }
+  return worst;
+}
+
 TEST(VertexValuesAccuracy, CubicIsMoreAccurateOnAnIcosphere) {
   // A 3D field sampled on an icosphere; the true isoline is {f = c} on the
   // flat faces. Distance: Newton in the plane of the segment's face.
@@ -471,26 +498,9 @@ TEST(VertexValuesAccuracy, CubicIsMoreAccurateOnAnIcosphere) {
                    }};
   const TriangleMesh m = make_icosphere(3);
   const std::vector<double> isos = {-0.3, 0.2};
-  IsolineOptions opts;
-  opts.refine_tolerance = 1e-12;
-  opts.tolerance = 1e-7;
   const auto values = sample_values(m, a);
   const auto error = [&](const Field& field) {
-    const IsolineResult r = extract_isolines(m, field, isos, opts);
-    double worst = 0;
-    for (const Polyline& pl : r.polylines)
-      for (size_t i = 0; i < pl.points.size(); ++i) {
-        const size_t f = pl.faces[i];
-        if (f == kNoFace) continue;
-        const Vec3 n = face_normal(m, f);
-        Vec3 q = pl.points[i];
-        for (int it = 0; it < 30; ++it) {
-          const Vec3 g = tangential(a.grad(q), n);
-          q = q - ((a.f(q) - isos[pl.iso]) / norm2(g)) * g;
-        }
-        worst = std::max(worst, norm(q - pl.points[i]));
-      }
-    return worst;
+    return max_face_plane_distance(m, field, isos, a.f, a.grad);
   };
   const double lin = error(VertexValuesField(m, values, {}, with(Interp::linear)));
   const double given =
@@ -521,25 +531,7 @@ double surface_function_error(const TriangleMesh& m, const std::function<Vec3(Ve
                 (a(p + Vec3{0, h, 0}) - a(p - Vec3{0, h, 0})) / (2 * h),
                 (a(p + Vec3{0, 0, h}) - a(p - Vec3{0, 0, h})) / (2 * h)};
   };
-  IsolineOptions opts;
-  opts.refine_tolerance = 1e-12;
-  opts.tolerance = 1e-7;
-  const IsolineResult r = extract_isolines(m, field, isos, opts);
-  EXPECT_FALSE(r.polylines.empty());
-  double worst = 0;
-  for (const Polyline& pl : r.polylines)
-    for (size_t i = 0; i < pl.points.size(); ++i) {
-      const size_t f = pl.faces[i];
-      if (f == kNoFace) continue;
-      const Vec3 n = face_normal(m, f);
-      Vec3 q = pl.points[i];
-      for (int it = 0; it < 30; ++it) {
-        const Vec3 gt = tangential(grad(q), n);
-        q = q - ((a(q) - isos[pl.iso]) / norm2(gt)) * gt;
-      }
-      worst = std::max(worst, norm(q - pl.points[i]));
-    }
-  return worst;
+  return max_face_plane_distance(m, field, isos, a, grad);
 }
 
 TEST(VertexValuesAccuracy, CubicWithEstimatedGradientsIsTenTimesMoreAccurateForSurfaceData) {
