@@ -1278,7 +1278,7 @@ void clean_piece(const TriangleMesh& mesh, const std::vector<Crossing>& crossing
   const FaceFrame fr = face_frame(mesh, p.face);
   const Vec2 t0 = fr.to2d(fr.corners[0]), t1 = fr.to2d(fr.corners[1]), t2 = fr.to2d(fr.corners[2]);
   const double h = std::max({norm(t1 - t0), norm(t2 - t1), norm(t0 - t2)});
-  const double min_gap = 1e-7 * h;
+  const double min_gap = 1e-6 * h;
   std::vector<Vec3> kept;
   kept.reserve(p.interior.size());
   bool has_prev = p.begin != kNone;
@@ -1295,6 +1295,37 @@ void clean_piece(const TriangleMesh& mesh, const std::vector<Crossing>& crossing
   p.interior.swap(kept);
 }
 
+// Refinement moves each point on its own, so two neighbours can swap their
+// order along the curve, and the polyline then runs back a little and on
+// again (a needle for any cut along it). Before corners are placed a smooth
+// piece never turns back, so a point where the polyline reverses (its two
+// segments point against each other) is dropped, until none is left.
+void remove_fold_backs(const std::vector<Crossing>& crossings, CurvePiece& p) {
+  const bool open = p.begin != kNone;
+  for (bool changed = true; changed && p.interior.size() >= 1;) {
+    changed = false;
+    std::vector<Vec3> kept;
+    kept.reserve(p.interior.size());
+    const size_t n = p.interior.size();
+    for (size_t i = 0; i < n; ++i) {
+      const bool first = kept.empty(), last = i + 1 == n;
+      if ((first || last) && !open) {  // a closed loop keeps its ends
+        kept.push_back(p.interior[i]);
+        continue;
+      }
+      const Vec3 before = first ? crossings[p.begin].position : kept.back();
+      const Vec3 after = last ? crossings[p.end].position : p.interior[i + 1];
+      const Vec3 q = p.interior[i];
+      if (dot(q - before, after - q) < 0) {
+        changed = true;
+        continue;
+      }
+      kept.push_back(q);
+    }
+    p.interior.swap(kept);
+  }
+}
+
 // Refines every interior point of every piece onto f = c (Eq. 6).
 size_t refine_pieces(Extraction& ex, std::vector<CurvePiece>& pieces,
                      const std::vector<Crossing>& crossings, double c) {
@@ -1308,6 +1339,7 @@ size_t refine_pieces(Extraction& ex, std::vector<CurvePiece>& pieces,
     if (p.face != kNone) {
       for (Vec3& q : p.interior) q = pts[k++].p;
       clean_piece(ex.mesh, crossings, p);
+      remove_fold_backs(crossings, p);
     }
   return missed;
 }
@@ -1517,9 +1549,26 @@ size_t place_singular_points(Extraction& ex, std::vector<CurvePiece>& pieces,
     const CornerPlacement& cp = placed[k];
     if (!cp.found) continue;
     CurvePiece& pc = pieces[cands[k].piece];
-    std::vector<Vec3> ins(cp.branch_a.begin(), cp.branch_a.end());
+    // The branch points close in on the corner geometrically; those nearer
+    // than 1% of the face to the corner or to each other add no accuracy
+    // (each branch is smooth up to the corner) but crowd the polyline and
+    // give a cut needle triangles, so only the spread-out ones stay.
+    const FaceFrame fr = face_frame(ex.mesh, pc.face);
+    const double min_separation =
+        1e-2 * std::max({norm(fr.corners[1] - fr.corners[0]), norm(fr.corners[2] - fr.corners[1]),
+                         norm(fr.corners[0] - fr.corners[2])});
+    auto spread = [&](auto begin, auto end) {  // outermost first
+      std::vector<Vec3> kept;
+      for (auto it = begin; it != end; ++it)
+        if (norm(*it - cp.corner) >= min_separation &&
+            (kept.empty() || norm(*it - kept.back()) >= min_separation))
+          kept.push_back(*it);
+      return kept;
+    };
+    std::vector<Vec3> ins = spread(cp.branch_a.begin(), cp.branch_a.end());
     ins.push_back(cp.corner);
-    ins.insert(ins.end(), cp.branch_b.rbegin(), cp.branch_b.rend());
+    const std::vector<Vec3> b_side = spread(cp.branch_b.begin(), cp.branch_b.end());
+    ins.insert(ins.end(), b_side.rbegin(), b_side.rend());
     pc.interior.insert(pc.interior.begin() + cands[k].segment, ins.begin(), ins.end());
     singular += cp.singular;
   }
