@@ -1000,18 +1000,21 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
         around.push_back({pts[q], vals[q] - c, grads[q]});
     around.insert(around.end(), hidden.begin(), hidden.end());
   }
-  for (const HiddenSite& h : around) {
+  // An interior site at p with f - c = s: its weight is the estimated
+  // squared distance to the isoline, capped by the nearest opposite site.
+  auto interior_site = [&](Vec3 p, double s, Vec3 gradient) {
     PowerSite site;
-    site.position = fr.to2d(h.position);
-    site.sign = static_cast<int8_t>(h.s > 0 ? 1 : -1);
+    site.position = fr.to2d(p);
+    site.sign = static_cast<int8_t>(s > 0 ? 1 : -1);
     double d_opp = INFINITY;
     for (const PowerSite& o : sites)
       if (o.sign != site.sign) d_opp = std::min(d_opp, norm(o.position - site.position));
-    double r = std::abs(h.s) / norm(fr.tangential(h.gradient));
+    double r = std::abs(s) / norm(fr.tangential(gradient));
     if (!std::isfinite(r)) r = 0.5 * d_opp;
     site.weight = std::pow(std::min(r, d_opp), 2);
-    sites.push_back(site);
-  }
+    return site;
+  };
+  for (const HiddenSite& h : around) sites.push_back(interior_site(h.position, h.s, h.gradient));
   // With several pieces in one face the pairing of crossings can be
   // ambiguous (two branches close together, as near a cusp), and a hidden
   // site loses the sign it carries. There, the weights are shrunk toward a
@@ -1044,6 +1047,54 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
     }
     return res;
   };
+  // A region of one sign can join two boundary intervals through a channel
+  // thinner than the sample spacing (a cusp tip crossing a face): its
+  // samples then sit in separate power cells and the diagram pairs the
+  // crossings the other way. For every two intervals of one sign, f is
+  // sampled on the segment between their deepest sites; if it keeps that
+  // sign all along, the probes become interior sites, which join the cells.
+  if (ambiguous && w.events.size() <= 8) {
+    const size_t ne = w.events.size();
+    std::vector<uint32_t> deepest(ne);  // per interval after event k
+    for (size_t k = 0; k < ne; ++k) {
+      const uint32_t first = (w.events[k].gap + 1) % m, last = w.events[(k + 1) % ne].gap;
+      uint32_t best = first;
+      for (uint32_t i = first;; i = (i + 1) % m) {
+        if (sites[i].weight > sites[best].weight) best = i;
+        if (i == last) break;
+      }
+      deepest[k] = best;
+    }
+    constexpr int kPerSegment = 15;
+    std::vector<Vec3> probe;
+    std::vector<std::pair<uint32_t, uint32_t>> segment_of;
+    for (size_t a = 0; a < ne; ++a)
+      for (size_t b = a + 2; b < ne; b += 2) {  // intervals alternate in sign
+        segment_of.push_back({deepest[a], deepest[b]});
+        const Vec2 pa = sites[deepest[a]].position, pb = sites[deepest[b]].position;
+        for (int q = 1; q <= kPerSegment; ++q)
+          probe.push_back(fr.to3d(pa + (double(q) / (kPerSegment + 1)) * (pb - pa)));
+      }
+    if (!probe.empty()) {
+      std::vector<double> pv(probe.size());
+      std::vector<Vec3> pg(probe.size());
+      std::vector<uint32_t> pf(probe.size(), static_cast<uint32_t>(f));
+      ex.field.evaluate(probe, pf, pv, pg);
+      for (size_t k = 0; k < segment_of.size(); ++k) {
+        const int sg = sites[segment_of[k].first].sign;
+        bool joined = true;
+        for (int q = 0; q < kPerSegment && joined; ++q) {
+          const double sv = pv[k * kPerSegment + q] - c;
+          joined = std::isfinite(sv) && sign_of(sv, ex.opts.zero_tolerance) == sg;
+        }
+        if (!joined) continue;
+        for (int q = 0; q < kPerSegment; ++q) {
+          const size_t i = k * kPerSegment + q;
+          sites.push_back(interior_site(probe[i], pv[i] - c, pg[i]));
+        }
+      }
+    }
+  }
   PowerChains pc = build();
   if (ambiguous) {
     for (int round = 0; round < 4 && pc.ok; ++round) {
@@ -1067,16 +1118,7 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
         double sv = pv[q] - c;
         int sg = sign_of(sv, ex.opts.zero_tolerance);
         if (sg == 0 || sg == probe_sign[q] || !std::isfinite(sv)) continue;
-        PowerSite site;
-        site.position = fr.to2d(probe[q]);
-        double r = std::abs(sv) / norm(fr.tangential(pg[q]));
-        double d_opp = INFINITY;
-        for (const PowerSite& o : sites)
-          if (o.sign != sg) d_opp = std::min(d_opp, norm(o.position - site.position));
-        if (!std::isfinite(r)) r = 0.5 * d_opp;
-        site.weight = std::pow(std::min(r, d_opp), 2);
-        site.sign = static_cast<int8_t>(sg);
-        sites.push_back(site);
+        sites.push_back(interior_site(probe[q], sv, pg[q]));
         added = true;
         q = (q / kPerChord + 1) * kPerChord - 1;  // one contradiction per chord
       }

@@ -330,24 +330,33 @@ TEST(Isolines, CurveLeavingAndReenteringOneEdgeBetweenSamplesIsFound) {
 namespace isoslice {
 namespace {
 
-TEST(Isolines, HeartSingularPointsLandOnTheAnalyticPointsForManyGrids) {
-  // The heart's known answers over grids of several sizes and offsets, so
-  // that the singular points fall at different places in their faces. (The
-  // star's cusps hold on 14 of these 15 grids; on one, 30 x 30 unshifted, a
-  // cusp tip grazing a face edge is cut off into a loop of its own.)
+TEST(Isolines, HeartAndStarSingularPointsLandOnTheAnalyticPointsForManyGrids) {
+  // The known answers over grids of several sizes and offsets, so that the
+  // singular points fall at different places in their faces. On the 30 x 30
+  // unshifted grid a star cusp's tip crosses a face diagonal through a
+  // channel thinner than the samples' spacing; it must still come out as one
+  // closed curve, not a cut-off loop.
   auto heart = make_expression_field("heart");
+  auto star = make_expression_field("star");
+  const double c = 0.8, r = std::pow(c, 1.5);
+  auto nearest = [](const Polyline& pl, Vec3 q) {
+    double best = INFINITY;
+    for (Vec3 p : pl.points) best = std::min(best, norm(p - q));
+    return best;
+  };
   for (int n : {16, 20, 24, 30, 40}) {
     for (double off : {0.0, 0.013, 0.031}) {
       TriangleMesh grid = make_grid(-1.51 + off, -1.49 - off / 2, 1.53, 1.47, n, n);
       IsolineResult h = extract_isolines(grid, *heart, std::vector<double>{0.0});
       ASSERT_EQ(h.polylines.size(), 1u) << n << " " << off;
-      auto nearest = [](const Polyline& pl, Vec3 q) {
-        double best = INFINITY;
-        for (Vec3 p : pl.points) best = std::min(best, norm(p - q));
-        return best;
-      };
       EXPECT_LT(nearest(h.polylines[0], {0, 1, 0}), 1e-6) << n << " " << off;
       EXPECT_LT(nearest(h.polylines[0], {0, -1, 0}), 1e-6) << n << " " << off;
+      IsolineResult s = extract_isolines(grid, *star, std::vector<double>{c});
+      ASSERT_EQ(s.polylines.size(), 1u) << "star " << n << " " << off;
+      EXPECT_TRUE(s.polylines[0].closed) << "star " << n << " " << off;
+      for (Vec3 q : std::vector<Vec3>{{r, 0, 0}, {-r, 0, 0}, {0, r, 0}, {0, -r, 0}})
+        EXPECT_LT(nearest(s.polylines[0], q), 1e-6) << "star " << n << " " << off << " cusp " << q.x << "," << q.y;
+      EXPECT_GE(s.stats.singular_points, 4u) << "star " << n << " " << off;
     }
   }
 }
