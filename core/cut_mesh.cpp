@@ -473,11 +473,10 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
   // checked (or, where no piece bounds it, decided) by f at its probe point.
   // Done per block, so the probes stay small and are evaluated in parallel.
   auto decide_bands = [&](FaceBlock& blk) {
-    thread_local std::vector<Vec3> pts;
-    thread_local std::vector<uint32_t> faces, which;
-    thread_local std::vector<double> vals;
-    thread_local std::vector<Vec3> grads;
-    pts.clear(), faces.clear(), which.clear();
+    std::vector<Vec3> pts;
+    std::vector<uint32_t> faces, which;
+    std::vector<double> vals;
+    std::vector<Vec3> grads;
     for (uint32_t r = 0; r < blk.regions.size(); ++r) {
       Region& reg = blk.regions[r];
       if (reg.orient_band >= 0 && !reg.conflict) reg.band = reg.orient_band;
