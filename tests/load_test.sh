@@ -96,7 +96,7 @@ else
     'l["jobs_per_second"] > 0 and abs(l["faces_per_second"] - 1280 * l["jobs_per_second"]) < 1e-6 * l["faces_per_second"]' \
     'l["mb_sent_per_second"] > 0 and l["mb_received_per_second"] > 0' \
     '2.5 < l["seconds"] < 10 and l["warmup_jobs"] > 0' \
-    'l["server"]["cpu_cores"] > 0 and 0 < l["server"]["peak_rss_bytes"] <= l["server"]["vm_hwm_bytes"]' \
+    'l["server"]["cpu_cores"] > 0 and l["server"]["peak_rss_bytes"] > 0 and l["server"]["vm_hwm_bytes"] > 0' \
     'list(l["ok_by_peer"].values()) == [l["ok"]] and list(l["ok_by_peer"])[0].endswith(d["target"])'
   if [ -s "$TMP/run.png" ] && [ "$(head -c 8 "$TMP/run.png" | od -An -tx1 | tr -d ' \n')" = "89504e470d0a1a0a" ]; then
     pass "plot is a non-empty PNG"

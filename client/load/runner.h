@@ -106,7 +106,9 @@ struct LevelResult {
   double client_cpu_seconds = 0;  ///< User + system CPU of this process during the level.
   /// With server_pids, summed over them: CPU during the level, the largest
   /// resident set seen (sampled every 50 ms) and VmHWM (lifetime peak) at
-  /// its end. Bytes; zero when unknown.
+  /// its end. Bytes; zero when unknown. The kernel refreshes VmHWM lazily
+  /// (from per-thread counters, and only on some unmap paths), so a sampled
+  /// peak can exceed it: read the larger of the two as the peak.
   double server_cpu_seconds = 0;
   uint64_t server_peak_rss = 0, server_vm_hwm = 0;
 };
