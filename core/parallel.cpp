@@ -58,13 +58,17 @@ ThreadPool& default_thread_pool() {
 namespace {
 
 // Shared state of one parallel_for: chunks are claimed by an atomic counter,
-// so any thread (caller or worker) can run any chunk.
+// so any thread (caller or worker) can run any chunk. A helper registers in
+// `running` before it claims a chunk, so the caller waits only for helpers
+// that may be inside `body`, not for helpers the scheduler has not started
+// yet: on a busy machine that wake-up can take longer than the whole loop.
+// A helper that starts after every chunk is claimed touches only this state.
 struct ForState {
   size_t n = 0, grain = 1, chunks = 0;
   const std::function<void(size_t, size_t)>* body = nullptr;
   const std::atomic<bool>* cancel = nullptr;
   std::atomic<size_t> next{0};
-  std::atomic<size_t> finished_helpers{0};
+  std::atomic<size_t> running{0};  // helpers between registering and finishing
   std::atomic<bool> failed{false};
   std::exception_ptr error;
   std::mutex mutex;
@@ -73,11 +77,16 @@ struct ForState {
   void run_chunks() {
     for (;;) {
       if (failed.load(std::memory_order_relaxed)) return;
+      // Nothing left: return before the cancel check, so that a helper that
+      // registered after the caller's last claim never records an error.
+      if (next.load() >= chunks) return;
       if (cancel && cancel->load(std::memory_order_relaxed)) {
         record(std::make_exception_ptr(Cancelled()));
         return;
       }
-      size_t c = next.fetch_add(1, std::memory_order_relaxed);
+      // seq_cst: orders a helper's registration before its claim, and the
+      // caller's last claim before its check of `running`.
+      size_t c = next.fetch_add(1);
       if (c >= chunks) return;
       size_t b = c * grain, e = std::min(n, b + grain);
       try {
@@ -117,17 +126,22 @@ void parallel_for(size_t n, const std::function<void(size_t, size_t)>& body,
   state->cancel = opts.cancel;
   for (size_t h = 0; h < helpers; ++h) {
     pool.submit([state] {
+      if (state->next.load() >= state->chunks) return;  // started late: nothing left
+      state->running.fetch_add(1);
       state->run_chunks();
       std::lock_guard<std::mutex> lock(state->mutex);
-      state->finished_helpers.fetch_add(1);
+      state->running.fetch_sub(1);
       state->done_cv.notify_all();
     });
   }
   state->run_chunks();
+  // Claim whatever is left (after an error or a cancel), so that no helper
+  // registering from now on can start a chunk.
+  state->next.fetch_add(chunks);
   {
-    // Wait for helpers: they may still be running a chunk that uses `body`.
+    // Wait for registered helpers: they may still be running a chunk that uses `body`.
     std::unique_lock<std::mutex> lock(state->mutex);
-    state->done_cv.wait(lock, [&] { return state->finished_helpers.load() == helpers; });
+    state->done_cv.wait(lock, [&] { return state->running.load() == 0; });
   }
   if (state->error) std::rethrow_exception(state->error);
 }
