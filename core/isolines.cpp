@@ -785,6 +785,10 @@ struct FaceWork {
   std::vector<uint32_t> item_gap;   // gap of each item (last site at or before)
   std::vector<Event> events;
   std::vector<int32_t> gap_event;   // event index per gap or -1
+  // Scratch of power_face, kept across the faces of a chunk.
+  std::vector<Vec2> pos2;
+  std::vector<double> site_s, radius;
+  std::vector<int8_t> site_sign;
 };
 
 // Builds the ccw boundary of face f: corners, Steiner samples and crossings.
@@ -884,28 +888,38 @@ struct FaceResult {
   size_t interior_loops = 0;
 };
 
-double site_radius(const Extraction& ex, const FaceFrame& fr, const FaceWork& w, uint32_t site,
-                   double c, const std::vector<Vec2>& pos2) {
-  const BoundaryItem& it = w.items[w.site_item[site]];
-  double s = std::abs(ex.value[it.sample] - c);
-  // The isoline separates opposite-sign sites, so the nearest one bounds the
-  // distance from above.
-  double d_opp = INFINITY, s_opp = 0;
-  for (uint32_t j = 0; j < w.site_item.size(); ++j) {
-    const BoundaryItem& o = w.items[w.site_item[j]];
-    if (o.sign == it.sign) continue;
-    Vec2 d = pos2[j] - pos2[site];
-    double dd = dot(d, d);
-    if (dd < d_opp) d_opp = dd, s_opp = std::abs(ex.value[o.sample] - c);
+// Radius (estimated distance to the isoline) of every boundary site, from
+// its sample's |f - c| and tangential gradient (Eq. 4).
+void site_radii(const Extraction& ex, const FaceFrame& fr, FaceWork& w, double c,
+                std::span<const Vec2> pos2, std::vector<double>& radius) {
+  const size_t m = w.site_item.size();
+  std::vector<double>& s = w.site_s;
+  std::vector<int8_t>& sign = w.site_sign;
+  s.resize(m), sign.resize(m), radius.resize(m);
+  for (size_t i = 0; i < m; ++i) {
+    const BoundaryItem& it = w.items[w.site_item[i]];
+    s[i] = std::abs(ex.value[it.sample] - c);
+    sign[i] = static_cast<int8_t>(it.sign);
   }
-  d_opp = std::sqrt(d_opp);
-  double gt = norm(fr.tangential(ex.grad[it.sample]));
-  double r = s / gt;
-  if (!std::isfinite(r) || !(gt > 0)) {
-    // Vanishing gradient: secant estimate toward the nearest opposite site.
-    r = std::isfinite(d_opp) ? d_opp * s / (s + s_opp) : 0;
+  for (size_t i = 0; i < m; ++i) {
+    // The isoline separates opposite-sign sites, so the nearest one bounds the
+    // distance from above.
+    double d_opp = INFINITY, s_opp = 0;
+    for (size_t j = 0; j < m; ++j) {
+      if (sign[j] == sign[i]) continue;
+      Vec2 d = pos2[j] - pos2[i];
+      double dd = dot(d, d);
+      if (dd < d_opp) d_opp = dd, s_opp = s[j];
+    }
+    d_opp = std::sqrt(d_opp);
+    double gt = norm(fr.tangential(ex.grad[w.items[w.site_item[i]].sample]));
+    double r = s[i] / gt;
+    if (!std::isfinite(r) || !(gt > 0)) {
+      // Vanishing gradient: secant estimate toward the nearest opposite site.
+      r = std::isfinite(d_opp) ? d_opp * s[i] / (s[i] + s_opp) : 0;
+    }
+    radius[i] = std::min(r, d_opp);
   }
-  return std::min(r, d_opp);
 }
 
 // A sample inside a face whose sign differs from the face's boundary: the
@@ -962,7 +976,8 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   if (w.events.empty() && hidden.empty()) return;
   const FaceFrame fr = face_frame(ex.mesh, f);
   const uint32_t m = static_cast<uint32_t>(w.site_item.size());
-  std::vector<Vec2> pos2(m);
+  std::vector<Vec2>& pos2 = w.pos2;
+  pos2.resize(m);
   // Steiner samples are bulged outward by a negligible parabola so that all
   // boundary sites are strictly convex: with exact predicates, rounding would
   // otherwise put some just inside the hull and break the hull-gap mapping.
@@ -976,11 +991,11 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
       pos2[i] = pos2[i] + (1e-9 * it.t * (1 - it.t)) * outward;
     }
   }
+  std::vector<double>& radius = w.radius;
+  site_radii(ex, fr, w, c, pos2, radius);
   std::vector<PowerSite> sites(m);
-  for (uint32_t i = 0; i < m; ++i) {
-    double r = site_radius(ex, fr, w, i, c, pos2);
-    sites[i] = {pos2[i], r * r, static_cast<int8_t>(w.items[w.site_item[i]].sign), i};
-  }
+  for (uint32_t i = 0; i < m; ++i)
+    sites[i] = {pos2[i], radius[i] * radius[i], static_cast<int8_t>(w.items[w.site_item[i]].sign), i};
   // A hidden loop gets a grid of interior samples around it as well, so that
   // its diagram chain runs close to the loop rather than out at the corners.
   std::vector<HiddenSite> around;
@@ -1035,12 +1050,15 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
     for (size_t i = 0; i < sites.size(); ++i)
       if (i >= keep.size() || keep[i]) scaled.push_back(sites[i]);
     for (PowerSite& st : scaled) st.weight *= weight_scale;
-    PowerChains res = power_bisector_chains(scaled);
+    // Only the chord test of ambiguous faces reads the same-sign chords.
+    PowerChainOptions pco;
+    pco.same_sign_chords = ambiguous;
+    PowerChains res = power_bisector_chains(scaled, pco);
     while (ambiguous && (res.hidden_sites > 0 || !res.ok) && weight_scale > 0) {
       weight_scale = weight_scale > 0.01 ? weight_scale * 0.25 : 0.0;
       scaled = sites;
       for (PowerSite& st : scaled) st.weight *= weight_scale;
-      res = power_bisector_chains(scaled);
+      res = power_bisector_chains(scaled, pco);
     }
     return res;
   };

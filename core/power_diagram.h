@@ -52,10 +52,16 @@ struct PowerChains {
   std::vector<std::pair<uint32_t, uint32_t>> same_sign_chords;
 };
 
+struct PowerChainOptions {
+  bool same_sign_chords = true;  ///< Fill PowerChains::same_sign_chords (skip: saves an edge pass).
+};
+
 /// Builds the 2D power diagram (CGAL Regular_triangulation_2, exact
 /// predicates) of the sites and returns its positive/negative chains.
 /// Boundary sites must be in convex position along the triangle's boundary,
-/// given in counter-clockwise order of boundary_index.
-PowerChains power_bisector_chains(std::span<const PowerSite> sites);
+/// given in counter-clockwise order of boundary_index, before any interior
+/// site (the insertion order relies on it; the result does not).
+PowerChains power_bisector_chains(std::span<const PowerSite> sites,
+                                  const PowerChainOptions& opts = {});
 
 }  // namespace isoslice
