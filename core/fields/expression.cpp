@@ -549,17 +549,33 @@ Range empty_range() { return Range{kNaN, kNaN, true}; }
 // covers the rounding of the operation itself and of libm (a few ulps).
 // Overflowed bounds stand for huge finite values, so +inf as a lower bound
 // becomes the largest double.
+// std::nextafter(v, -inf) and (v, +inf), inline: the loop search calls
+// widen for every operation of every box, and the libm call dominated it.
+// Same results, including at zero (the smallest subnormal) and at +-inf.
+inline double next_down(double v) {
+  if (v == 0) return -std::numeric_limits<double>::denorm_min();
+  if (!std::isfinite(v)) return v == kInf ? std::numeric_limits<double>::max() : v;
+  const uint64_t bits = std::bit_cast<uint64_t>(v);
+  return std::bit_cast<double>(v > 0 ? bits - 1 : bits + 1);
+}
+inline double next_up(double v) {
+  if (v == 0) return std::numeric_limits<double>::denorm_min();
+  if (!std::isfinite(v)) return v == -kInf ? -std::numeric_limits<double>::max() : v;
+  const uint64_t bits = std::bit_cast<uint64_t>(v);
+  return std::bit_cast<double>(v > 0 ? bits + 1 : bits - 1);
+}
+
 Range widen(Range r, double rel = 1e-15) {
   if (r.empty) return r;
   auto down = [rel](double v) {
     if (std::isnan(v)) return -kInf;
     if (std::isinf(v)) return v > 0 ? std::numeric_limits<double>::max() : v;
-    return std::nextafter(v - std::fabs(v) * rel, -kInf);
+    return next_down(v - std::fabs(v) * rel);
   };
   auto up = [rel](double v) {
     if (std::isnan(v)) return kInf;
     if (std::isinf(v)) return v < 0 ? -std::numeric_limits<double>::max() : v;
-    return std::nextafter(v + std::fabs(v) * rel, kInf);
+    return next_up(v + std::fabs(v) * rel);
   };
   return make_range(down(r.lo), up(r.hi));
 }
