@@ -354,22 +354,36 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
   std::vector<uint8_t> hit(ne, 0);
   edge_nan.assign(ne, 0);
   const size_t edges_per_chunk = std::max<size_t>(1, kEvalBatch / std::max(1, n));
+  std::vector<double> uniform_t(n);
+  for (int j = 0; j < n; ++j) uniform_t[j] = double(j + 1) / double(n + 1);
   p.grain = edges_per_chunk;
   if (n > 0) {
     parallel_for(
         ne,
         [&](size_t b, size_t e) {
+          // Per-thread buffers, reused across chunks and calls: allocating and
+          // zeroing them for every 1K points cost a quarter of the evaluation.
+          struct Buffers {
+            std::vector<Vec3> pts, grads;
+            std::vector<uint32_t> faces;
+            std::vector<double> vals;
+          };
+          thread_local Buffers buf;
           const size_t m = (e - b) * n;
-          std::vector<Vec3> pts(m), grads(m);
-          std::vector<uint32_t> faces(m);
-          std::vector<double> vals(m);
+          if (buf.pts.size() < m) {
+            buf.pts.resize(m), buf.grads.resize(m), buf.faces.resize(m), buf.vals.resize(m);
+          }
+          std::span<Vec3> pts(buf.pts.data(), m), grads(buf.grads.data(), m);
+          std::span<uint32_t> faces(buf.faces.data(), m);
+          std::span<double> vals(buf.vals.data(), m);
           size_t used = 0;
           for (size_t ed = b; ed < e; ++ed) {
-            const uint32_t edge = static_cast<uint32_t>(ed);
-            uint32_t face = ex.edge_face(ed);
+            const Edge& edg = ex.et.edges[ed];
+            const Vec3 a = ex.mesh.vertex(edg.v0), c1 = ex.mesh.vertex(edg.v1);
+            const uint32_t face = ex.edge_face(ed);
             for (int j = 0; j < n; ++j) {
               size_t id = (ed - b) * n + j;
-              pts[id] = ex.edge_point(edge, double(j + 1) / double(n + 1));
+              pts[id] = lerp(a, c1, uniform_t[j]);  // as edge_point
               faces[id] = face;
             }
             used += ex.edge_ok(ed);
@@ -529,11 +543,11 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
     };
     std::vector<Candidate> cands;
     for (uint32_t e = 0; e < ne; ++e) {
-      const Edge& ed = ex.et.edges[e];
-      const Vec3 dir = ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0);
       const int n = ex.edge_sample_count(e);
       if (n == 0 && ex.per_edge > 0) continue;  // inactive: no isovalue in its range
       if (!ex.edge_ok(e)) continue;
+      const Edge& ed = ex.et.edges[e];
+      const Vec3 dir = ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0);
       auto id_at = [&](int k) { return k == 0 ? ed.v0 : (k == n + 1 ? ed.v1 : ex.edge_sample(e, k - 1)); };
       auto t_at = [&](int k) { return k == 0 ? 0.0 : (k == n + 1 ? 1.0 : ex.sample_t(e, k - 1)); };
       for (int k = 0; k <= n; ++k) {
@@ -690,6 +704,9 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
   out.edge_crossing_offset.assign(ne + 1, 0);
   for (size_t e = 0; e < ne; ++e) {
     if (edge_nan[e] || !ex.edge_ok(e)) continue;
+    // An edge left without samples has no isovalue in its range, so no sign
+    // change (vertices at c are crossings of their own, above).
+    if (ex.per_edge > 0 && ex.edge_sample_count(static_cast<uint32_t>(e)) == 0) continue;
     const Edge& ed = ex.et.edges[e];
     double last_t = 0, last_s = 0;
     int last_sign = 0;
@@ -785,10 +802,13 @@ struct FaceWork {
   std::vector<uint32_t> item_gap;   // gap of each item (last site at or before)
   std::vector<Event> events;
   std::vector<int32_t> gap_event;   // event index per gap or -1
-  // Scratch of power_face, kept across the faces of a chunk.
+  // Scratch, kept across the faces of a chunk.
+  std::vector<uint32_t> candidate;  // build_boundary: crossing item per gap
   std::vector<Vec2> pos2;
-  std::vector<double> site_s, radius;
-  std::vector<int8_t> site_sign;
+  std::vector<double> radius;
+  struct SignSites {
+    std::vector<double> x, y, s;  // 2D position and |f - c| of the sites of one sign
+  } sign_sites[2];
 };
 
 // Builds the ccw boundary of face f: corners, Steiner samples and crossings.
@@ -855,7 +875,8 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
   // One event per gap whose sites differ in sign.
   w.events.clear();
   w.gap_event.assign(m, -1);
-  std::vector<uint32_t> candidate(m, kNone);
+  std::vector<uint32_t>& candidate = w.candidate;
+  candidate.assign(m, kNone);
   for (uint32_t i = 0; i < w.items.size(); ++i) {
     const BoundaryItem& it = w.items[i];
     if (it.crossing == kNone) continue;
@@ -893,30 +914,38 @@ struct FaceResult {
 void site_radii(const Extraction& ex, const FaceFrame& fr, FaceWork& w, double c,
                 std::span<const Vec2> pos2, std::vector<double>& radius) {
   const size_t m = w.site_item.size();
-  std::vector<double>& s = w.site_s;
-  std::vector<int8_t>& sign = w.site_sign;
-  s.resize(m), sign.resize(m), radius.resize(m);
+  // The sites of each sign as flat arrays, in site order, so that the
+  // nearest-opposite search below is a tight loop over the other sign only.
+  auto& side = w.sign_sites;  // [0]: positive, [1]: negative
+  for (auto& sd : side) sd.x.clear(), sd.y.clear(), sd.s.clear();
   for (size_t i = 0; i < m; ++i) {
     const BoundaryItem& it = w.items[w.site_item[i]];
-    s[i] = std::abs(ex.value[it.sample] - c);
-    sign[i] = static_cast<int8_t>(it.sign);
+    auto& sd = side[it.sign > 0 ? 0 : 1];
+    sd.x.push_back(pos2[i].x), sd.y.push_back(pos2[i].y);
+    sd.s.push_back(std::abs(ex.value[it.sample] - c));
   }
+  radius.resize(m);
+  size_t next[2] = {0, 0};
   for (size_t i = 0; i < m; ++i) {
+    const BoundaryItem& it = w.items[w.site_item[i]];
+    const int own = it.sign > 0 ? 0 : 1;
+    const double s = side[own].s[next[own]++];
+    const auto& opp = side[1 - own];
     // The isoline separates opposite-sign sites, so the nearest one bounds the
-    // distance from above.
+    // distance from above (the first of equally near ones, as in site order).
     double d_opp = INFINITY, s_opp = 0;
-    for (size_t j = 0; j < m; ++j) {
-      if (sign[j] == sign[i]) continue;
-      Vec2 d = pos2[j] - pos2[i];
-      double dd = dot(d, d);
-      if (dd < d_opp) d_opp = dd, s_opp = s[j];
+    const double x = pos2[i].x, y = pos2[i].y;
+    for (size_t j = 0; j < opp.x.size(); ++j) {
+      const double dx = opp.x[j] - x, dy = opp.y[j] - y;
+      const double dd = dx * dx + dy * dy;
+      if (dd < d_opp) d_opp = dd, s_opp = opp.s[j];
     }
     d_opp = std::sqrt(d_opp);
-    double gt = norm(fr.tangential(ex.grad[w.items[w.site_item[i]].sample]));
-    double r = s[i] / gt;
+    double gt = norm(fr.tangential(ex.grad[it.sample]));
+    double r = s / gt;
     if (!std::isfinite(r) || !(gt > 0)) {
       // Vanishing gradient: secant estimate toward the nearest opposite site.
-      r = std::isfinite(d_opp) ? d_opp * s[i] / (s[i] + s_opp) : 0;
+      r = std::isfinite(d_opp) ? d_opp * s / (s + s_opp) : 0;
     }
     radius[i] = std::min(r, d_opp);
   }
@@ -1038,25 +1067,32 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   // from the crossings only adds diagram vertices that thinning would drop:
   // leave those out (the two sites around each crossing always stay, so
   // every crossing keeps a hull edge of its own).
-  std::vector<uint8_t> keep(sites.size(), 1);
-  if (w.events.size() == 2 && hidden.empty() && ex.opts.site_stride > 1) {
+  const bool stride = w.events.size() == 2 && hidden.empty() && ex.opts.site_stride > 1;
+  std::vector<uint8_t> keep;
+  if (stride) {
+    keep.assign(sites.size(), 1);
     for (uint32_t i = 0; i < m; ++i) keep[i] = i % ex.opts.site_stride == 0;
     for (const Event& e : w.events) keep[e.gap] = keep[(e.gap + 1) % m] = 1;
   }
   double weight_scale = 1.0;
+  // Only the chord test of ambiguous faces reads the same-sign chords.
+  PowerChainOptions pco;
+  pco.same_sign_chords = ambiguous;
   auto build = [&]() {
-    std::vector<PowerSite> scaled;
-    scaled.reserve(sites.size());
-    for (size_t i = 0; i < sites.size(); ++i)
-      if (i >= keep.size() || keep[i]) scaled.push_back(sites[i]);
-    for (PowerSite& st : scaled) st.weight *= weight_scale;
-    // Only the chord test of ambiguous faces reads the same-sign chords.
-    PowerChainOptions pco;
-    pco.same_sign_chords = ambiguous;
-    PowerChains res = power_bisector_chains(scaled, pco);
+    PowerChains res;
+    if (!stride && weight_scale == 1.0) {
+      res = power_bisector_chains(sites, pco);  // the common case: no copy
+    } else {
+      std::vector<PowerSite> scaled;
+      scaled.reserve(sites.size());
+      for (size_t i = 0; i < sites.size(); ++i)
+        if (i >= keep.size() || keep[i]) scaled.push_back(sites[i]);
+      for (PowerSite& st : scaled) st.weight *= weight_scale;
+      res = power_bisector_chains(scaled, pco);
+    }
     while (ambiguous && (res.hidden_sites > 0 || !res.ok) && weight_scale > 0) {
       weight_scale = weight_scale > 0.01 ? weight_scale * 0.25 : 0.0;
-      scaled = sites;
+      std::vector<PowerSite> scaled = sites;
       for (PowerSite& st : scaled) st.weight *= weight_scale;
       res = power_bisector_chains(scaled, pco);
     }
@@ -1846,7 +1882,8 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
 
     // Candidate faces: both signs among the boundary samples.
     t0 = Clock::now();
-    std::vector<uint8_t> kind(mesh.num_faces(), 0);  // 1 candidate, 2 entirely at c
+    std::vector<uint8_t> kind(mesh.num_faces(), 0);  // 1 candidate, 2 entirely at c, 3 probe
+    const bool search_loops = opts.method == IsolineMethod::power && opts.find_hidden_components;
     const double ztol = opts.zero_tolerance;
     parallel_for(
         mesh.num_faces(),
@@ -1869,30 +1906,30 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
               pos |= sg > 0, neg |= sg < 0;
             }
             kind[f] = pos && neg ? 1 : (!pos && !neg ? 2 : 0);
+            if (kind[f] != 0 || !search_loops) continue;
+            // Faces whose boundary has one sign but whose interval range
+            // holds c may hide a loop: they are searched (kind 3) unless this
+            // Lipschitz prefilter rules them out: f cannot reach c inside the
+            // face if every corner is farther from c than
+            // reach * edge * |grad f|.
+            if (opts.hidden_search_reach > 0) {
+              double gap = INFINITY, slope = 0, edge = 0;
+              for (int k = 0; k < 3; ++k) {
+                uint32_t v = mesh.corner(f, k);
+                gap = std::min(gap, std::abs(ex.value[v] - c));
+                slope = std::max(slope, norm(ex.grad[v]));
+                edge = std::max(edge, norm(mesh.vertex(mesh.corner(f, (k + 1) % 3)) - mesh.vertex(v)));
+              }
+              if (gap > opts.hidden_search_reach * edge * slope) continue;
+            }
+            kind[f] = 3;
           }
         },
         ParallelOptions{opts.pool, opts.threads, 1024, opts.cancel});
-    // Faces whose boundary has one sign but whose interval range holds c may
-    // hide a loop: search them.
     std::vector<uint32_t> probe;
-    if (opts.method == IsolineMethod::power && opts.find_hidden_components) {
-      for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
-        if (kind[f] != 0 || ex.et.degenerate[f] || face_nan[f]) continue;
-        if (opts.hidden_search_reach > 0) {
-          // Lipschitz prefilter: f cannot reach c inside the face if every
-          // corner is farther from c than reach * edge * |grad f|.
-          double gap = INFINITY, slope = 0, edge = 0;
-          for (int k = 0; k < 3; ++k) {
-            uint32_t v = mesh.corner(f, k);
-            gap = std::min(gap, std::abs(ex.value[v] - c));
-            slope = std::max(slope, norm(ex.grad[v]));
-            edge = std::max(edge, norm(mesh.vertex(mesh.corner(f, (k + 1) % 3)) - mesh.vertex(v)));
-          }
-          if (gap > opts.hidden_search_reach * edge * slope) continue;
-        }
-        probe.push_back(static_cast<uint32_t>(f));
-      }
-    }
+    if (search_loops)
+      for (size_t f = ex.face_begin; f < ex.face_end; ++f)
+        if (kind[f] == 3) probe.push_back(static_cast<uint32_t>(f));
     std::vector<std::vector<HiddenSite>> probe_sites(probe.size());
     std::vector<uint8_t> probe_unresolved(probe.size(), 0);
     parallel_for(
