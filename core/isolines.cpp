@@ -37,6 +37,7 @@ double seconds_since(Clock::time_point t0) {
 
 constexpr uint32_t kNone = kNoFace;
 constexpr size_t kEvalBatch = 1024;
+constexpr size_t kProbeGroup = 4;  // faces per group bound of the loop search
 
 // Local orthonormal frame of a face: origin at corner 0, x along edge 0.
 struct FaceFrame {
@@ -185,11 +186,25 @@ size_t refine_points(Extraction& ex, std::vector<RefinePoint>& pts, double c) {
   const double target = 1e-3 * tol;
   std::vector<Vec3> pos(n);
   std::vector<uint32_t> faces(n);
-  std::vector<double> s(n), st(n), step(n, 1.0);
-  std::vector<Vec3> g(n), gt(n);
+  std::vector<double> s(n), step(n, 1.0);
+  std::vector<Vec3> g(n);
   for (size_t i = 0; i < n; ++i) {
     pos[i] = pts[i].p;
     faces[i] = pts[i].face;
+  }
+  // Unit normal of each point's face, once rather than every iteration
+  // (points of one face are consecutive).
+  std::vector<Vec3> normal(n);
+  for (size_t i = 0; i < n; ++i) {
+    if (i > 0 && faces[i] == faces[i - 1]) {
+      normal[i] = normal[i - 1];
+      continue;
+    }
+    const uint32_t f = faces[i];
+    Vec3 a = ex.mesh.vertex(ex.mesh.corner(f, 0)), b = ex.mesh.vertex(ex.mesh.corner(f, 1)),
+         cc = ex.mesh.vertex(ex.mesh.corner(f, 2));
+    Vec3 nrm = cross(b - a, cc - a);
+    normal[i] = (1.0 / norm(nrm)) * nrm;
   }
   ex.evaluate(pos, faces, s, g);
   for (size_t i = 0; i < n; ++i) s[i] -= c;
@@ -210,8 +225,7 @@ size_t refine_points(Extraction& ex, std::vector<RefinePoint>& pts, double c) {
       const uint32_t f = faces[i];
       Vec3 a = ex.mesh.vertex(ex.mesh.corner(f, 0)), b = ex.mesh.vertex(ex.mesh.corner(f, 1)),
            cc = ex.mesh.vertex(ex.mesh.corner(f, 2));
-      Vec3 nrm = cross(b - a, cc - a);
-      nrm = (1.0 / norm(nrm)) * nrm;
+      const Vec3 nrm = normal[i];
       Vec3 t = g[i] - dot(g[i], nrm) * nrm;
       double t2 = norm2(t);
       Vec3 q = pos[i];
@@ -1913,14 +1927,16 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
             // face if every corner is farther from c than
             // reach * edge * |grad f|.
             if (opts.hidden_search_reach > 0) {
-              double gap = INFINITY, slope = 0, edge = 0;
+              // Maxima of squares, one root each: sqrt is monotone and
+              // correctly rounded, so this equals the max of the norms.
+              double gap = INFINITY, slope2 = 0, edge2 = 0;
               for (int k = 0; k < 3; ++k) {
                 uint32_t v = mesh.corner(f, k);
                 gap = std::min(gap, std::abs(ex.value[v] - c));
-                slope = std::max(slope, norm(ex.grad[v]));
-                edge = std::max(edge, norm(mesh.vertex(mesh.corner(f, (k + 1) % 3)) - mesh.vertex(v)));
+                slope2 = std::max(slope2, norm2(ex.grad[v]));
+                edge2 = std::max(edge2, norm2(mesh.vertex(mesh.corner(f, (k + 1) % 3)) - mesh.vertex(v)));
               }
-              if (gap > opts.hidden_search_reach * edge * slope) continue;
+              if (gap > opts.hidden_search_reach * std::sqrt(edge2) * std::sqrt(slope2)) continue;
             }
             kind[f] = 3;
           }
@@ -1935,7 +1951,29 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     parallel_for(
         probe.size(),
         [&](size_t b, size_t e) {
+          // Consecutive probes are mostly neighbours: one bound over the box
+          // of a few of them rules them all out at once when it excludes c
+          // (it encloses f over each face's box as well, so nothing it rules
+          // out could hold a loop); otherwise each face is searched.
+          auto group_excludes_c = [&](size_t gb, size_t ge) {
+            Box3 box{{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}};
+            for (size_t i = gb; i < ge; ++i)
+              for (int k = 0; k < 3; ++k) {
+                const Vec3 p = mesh.vertex(mesh.corner(probe[i], k));
+                box.lo = {std::min(box.lo.x, p.x), std::min(box.lo.y, p.y), std::min(box.lo.z, p.z)};
+                box.hi = {std::max(box.hi.x, p.x), std::max(box.hi.y, p.y), std::max(box.hi.z, p.z)};
+              }
+            std::optional<Interval> r = ex.field.range(box);
+            return r && std::isfinite(r->lo) && std::isfinite(r->hi) && !r->contains(c);
+          };
           for (size_t i = b; i < e; ++i) {
+            if ((i - b) % kProbeGroup == 0) {
+              const size_t ge = std::min(e, i + kProbeGroup);
+              if (ge - i > 1 && group_excludes_c(i, ge)) {
+                i = ge - 1;
+                continue;
+              }
+            }
             const uint32_t f = probe[i];
             Vec3 corner[3];
             for (int k = 0; k < 3; ++k) corner[k] = mesh.vertex(mesh.corner(f, k));
