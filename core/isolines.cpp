@@ -819,7 +819,7 @@ struct FaceWork {
   // Scratch, kept across the faces of a chunk.
   std::vector<uint32_t> candidate;  // build_boundary: crossing item per gap
   std::vector<Vec2> pos2;
-  std::vector<double> radius;
+  std::vector<double> radius, site_dd;
   struct SignSites {
     std::vector<double> x, y, s;  // 2D position and |f - c| of the sites of one sign
   } sign_sites[2];
@@ -947,13 +947,22 @@ void site_radii(const Extraction& ex, const FaceFrame& fr, FaceWork& w, double c
     const auto& opp = side[1 - own];
     // The isoline separates opposite-sign sites, so the nearest one bounds the
     // distance from above (the first of equally near ones, as in site order).
+    // Two passes: a branch-free minimum, then its first index.
+    const size_t no = opp.x.size();
+    std::vector<double>& dd = w.site_dd;
+    dd.resize(no);
     double d_opp = INFINITY, s_opp = 0;
     const double x = pos2[i].x, y = pos2[i].y;
-    for (size_t j = 0; j < opp.x.size(); ++j) {
+    for (size_t j = 0; j < no; ++j) {
       const double dx = opp.x[j] - x, dy = opp.y[j] - y;
-      const double dd = dx * dx + dy * dy;
-      if (dd < d_opp) d_opp = dd, s_opp = opp.s[j];
+      dd[j] = dx * dx + dy * dy;
+      d_opp = std::min(d_opp, dd[j]);
     }
+    for (size_t j = 0; j < no; ++j)
+      if (dd[j] == d_opp) {
+        s_opp = opp.s[j];
+        break;
+      }
     d_opp = std::sqrt(d_opp);
     double gt = norm(fr.tangential(ex.grad[it.sample]));
     double r = s / gt;
