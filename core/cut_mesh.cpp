@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <exception>
 #include <cmath>
 #include <map>
 #include <string>
@@ -17,6 +18,7 @@
 #include <utility>
 
 #include "core/errors.h"
+#include "core/parallel.h"
 
 namespace isoslice {
 namespace {
@@ -54,6 +56,7 @@ struct Region {
   Vec3 probe;     // point where the field checks the band
   int orient_band = -1;
   bool conflict = false;
+  int band = -1;  // decided: orientation, else the field at the probe
 };
 
 uint64_t edge_key(uint32_t a, uint32_t b) {
@@ -110,18 +113,12 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     return iso < iso_rank.size() ? iso_rank[iso] : -1;
   };
 
-  // Global vertices: [0, nv) originals, then one per edge crossing, then new points.
-  std::vector<Vec3> gpos;
-  std::vector<Recipe> recipe;
-  gpos.reserve(nv + isolines.crossings.size());
-  recipe.reserve(nv + isolines.crossings.size());
-  for (size_t v = 0; v < nv; ++v) {
-    gpos.push_back(mesh.vertex(v));
-    Recipe r;
-    r.v[0] = uint32_t(v);
-    r.w[0] = 1;
-    recipe.push_back(r);
-  }
+  // Output vertex ids: [0, nv) the input vertices (positions and attributes
+  // read from the mesh), then one per edge crossing, then the points the cut
+  // creates; extra_pos / extra_recipe hold the latter two at id - nv.
+  std::vector<Vec3> extra_pos;
+  std::vector<Recipe> extra_recipe;
+  auto output_position = [&](uint32_t g) { return g < nv ? mesh.vertex(g) : extra_pos[g - nv]; };
   std::vector<uint32_t> crossing_gid(isolines.crossings.size(), kNoFace);
   std::unordered_map<uint64_t, std::vector<uint32_t>> edge_crossings;
   // Vertices of edges with crossings: faces without one skip the lookups.
@@ -140,12 +137,12 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
                          std::to_string(c.edge) + " of " + std::to_string(isolines.edges.size()));
     const Edge& e = isolines.edges[c.edge];
     if (e.v0 >= nv || e.v1 >= nv) throw InvalidInput("cut_mesh: isolines do not fit the mesh");
-    crossing_gid[i] = uint32_t(gpos.size());
-    gpos.push_back(c.position);
+    crossing_gid[i] = uint32_t(nv + extra_pos.size());
+    extra_pos.push_back(c.position);
     Recipe r;
     r.v = {e.v0, e.v1, kNoFace};
     r.w = {1 - c.t, c.t, 0};
-    recipe.push_back(r);
+    extra_recipe.push_back(r);
     edge_crossings[edge_key(e.v0, e.v1)].push_back(uint32_t(i));
     near_crossing[e.v0] = near_crossing[e.v1] = 1;
   }
@@ -165,13 +162,23 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     }
   }
 
-  std::vector<OutTriangle> tris;
-  tris.reserve(nf + 4 * isolines.pieces.size());
-  std::vector<Region> regions;
-  regions.reserve(nf);
+  // Every face on its own, in fixed blocks of faces written to their own
+  // slots; the blocks are joined in face order, so vertex and region ids come
+  // out as a serial run would give them, for any number of threads.
+  const uint32_t base_ng = uint32_t(nv + extra_pos.size());
+  struct FaceBlock {
+    std::vector<OutTriangle> tris;  // regions block-local; new vertices base_ng + block-local
+    std::vector<Region> regions;    // with their band, decided in the block
+    std::vector<Vec3> new_pos;
+    std::vector<Recipe> new_recipe;
+    CutResult::Stats stats;          // the counters only
+    std::exception_ptr error;        // the block's first failure, rethrown in block order
+  };
+  constexpr size_t kBlockFaces = 256;
+  std::vector<FaceBlock> blocks((nf + kBlockFaces - 1) / kBlockFaces);
 
-  for (size_t f = 0; f < nf; ++f) {
-    if (opts.cancel && (f & 1023) == 0 && opts.cancel->load(std::memory_order_relaxed)) throw Cancelled();
+  auto cut_face = [&](size_t f, FaceBlock& blk) {
+    auto position_of = [&](uint32_t g) { return g < base_ng ? output_position(g) : blk.new_pos[g - base_ng]; };
     const uint32_t cv[3] = {mesh.corner(f, 0), mesh.corner(f, 1), mesh.corner(f, 2)};
     const Vec3 p[3] = {mesh.vertex(cv[0]), mesh.vertex(cv[1]), mesh.vertex(cv[2])};
     // Crossings on each local edge k (corner k -> k+1), sorted along it.
@@ -192,18 +199,18 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     const uint32_t pb = piece_offsets[f], pe = piece_offsets[f + 1];
     const Vec3 centroid = (1.0 / 3) * (p[0] + p[1] + p[2]);
     if (!any_crossing && pb == pe) {  // copied unchanged
-      regions.push_back({uint32_t(f), centroid, -1, false});
-      tris.push_back({{cv[0], cv[1], cv[2]}, uint32_t(regions.size() - 1)});
-      continue;
+      blk.regions.push_back({uint32_t(f), centroid, -1, false});
+      blk.tris.push_back({{cv[0], cv[1], cv[2]}, uint32_t(blk.regions.size() - 1)});
+      return;
     }
     const Vec3 n3 = cross(p[1] - p[0], p[2] - p[0]);
     const double longest = std::max({norm(p[1] - p[0]), norm(p[2] - p[1]), norm(p[0] - p[2])});
     if (!(norm(n3) > 1e-14 * longest * longest) || cv[0] == cv[1] || cv[1] == cv[2] || cv[0] == cv[2]) {
-      ++out.stats.skipped_faces;
-      continue;
+      ++blk.stats.skipped_faces;
+      return;
     }
-    ++out.stats.cut_faces;
-    const size_t tris_before = tris.size(), regions_before = regions.size();
+    ++blk.stats.cut_faces;
+    const size_t tris_before = blk.tris.size(), regions_before = blk.regions.size();
     try {
     // Local frame: e1 along edge 0, e2 in plane, corners counter-clockwise.
     const Vec3 e1 = (1 / norm(p[1] - p[0])) * (p[1] - p[0]);
@@ -219,12 +226,12 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     };
     // A new output vertex inside this face, at weights l of its corners.
     auto add_face_vertex = [&](const std::array<double, 3>& l, Vec3 pos) {
-      const uint32_t id = uint32_t(gpos.size());
-      gpos.push_back(pos);
+      const uint32_t id = base_ng + uint32_t(blk.new_pos.size());
+      blk.new_pos.push_back(pos);
       Recipe r;
       r.v = {cv[0], cv[1], cv[2]};
       r.w = l;
-      recipe.push_back(r);
+      blk.new_recipe.push_back(r);
       return id;
     };
 
@@ -307,7 +314,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     // New vertices where constraints met.
     for (auto v = cdt.finite_vertices_begin(); v != cdt.finite_vertices_end(); ++v) {
       if (v->info().id != kNoFace) continue;
-      ++out.stats.constraint_vertices;
+      ++blk.stats.constraint_vertices;
       Vec2 x{v->point().x(), v->point().y()};
       auto l = bary(x);
       v->info().id = add_face_vertex(l, l[0] * p[0] + l[1] * p[1] + l[2] * p[2]);
@@ -390,7 +397,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
           }
           hint = h->face();
           h->info().id = add_face_vertex(l, l[0] * p[0] + l[1] * p[1] + l[2] * p[2]);
-          ++out.stats.steiner_points;
+          ++blk.stats.steiner_points;
           ++inserted;
         }
       }
@@ -416,28 +423,28 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     flood(cdt.infinite_face(), -2);
     for (auto fit = cdt.all_faces_begin(); fit != cdt.all_faces_end(); ++fit)
       if (cdt.is_infinite(fit) && fit->info().region == -1) flood(fit, -2);
-    const uint32_t region_base = uint32_t(regions.size());
+    const uint32_t region_base = uint32_t(blk.regions.size());
     int num_local = 0;
     for (auto fit = cdt.finite_faces_begin(); fit != cdt.finite_faces_end(); ++fit)
       if (fit->info().region == -1) flood(fit, num_local++);
     std::vector<double> best_area(num_local, -1);
-    for (int r = 0; r < num_local; ++r) regions.push_back({uint32_t(f), centroid, -1, false});
-    out.stats.regions += size_t(num_local);
+    for (int r = 0; r < num_local; ++r) blk.regions.push_back({uint32_t(f), centroid, -1, false});
+    blk.stats.regions += size_t(num_local);
     for (auto fit = cdt.finite_faces_begin(); fit != cdt.finite_faces_end(); ++fit) {
       const int r = fit->info().region;
       if (r < 0) continue;
-      Region& reg = regions[region_base + r];
+      Region& reg = blk.regions[region_base + r];
       uint32_t g[3];
       Vec2 x[3];
       for (int k = 0; k < 3; ++k) {
         g[k] = fit->vertex(k)->info().id;
         x[k] = {fit->vertex(k)->point().x(), fit->vertex(k)->point().y()};
       }
-      tris.push_back({{g[0], g[1], g[2]}, region_base + r});
+      blk.tris.push_back({{g[0], g[1], g[2]}, region_base + r});
       double a = cross(x[1] - x[0], x[2] - x[0]);
       if (a > best_area[r]) {
         best_area[r] = a;
-        reg.probe = (1.0 / 3) * (gpos[g[0]] + gpos[g[1]] + gpos[g[2]]);
+        reg.probe = (1.0 / 3) * (position_of(g[0]) + position_of(g[1]) + position_of(g[2]));
       }
       for (int i = 0; i < 3; ++i) {
         if (!fit->is_constrained(i)) continue;
@@ -455,40 +462,91 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     } catch (const CGAL::Failure_exception&) {
       // A CGAL precondition failed on this face's constraints (should not
       // happen): drop the face rather than the whole cut, and count it.
-      tris.resize(tris_before);
-      regions.resize(regions_before);
-      ++out.stats.failed_faces;
-      ++out.stats.skipped_faces;
+      blk.tris.resize(tris_before);
+      blk.regions.resize(regions_before);
+      ++blk.stats.failed_faces;
+      ++blk.stats.skipped_faces;
     }
-  }
+  };
 
-  // Field at the probes of the regions that need (or check) it.
-  std::vector<int> region_band(regions.size(), -1);
-  {
-    std::vector<Vec3> pts;
-    std::vector<uint32_t> faces, which;
-    for (size_t r = 0; r < regions.size(); ++r) {
-      if (regions[r].orient_band >= 0 && !regions[r].conflict) region_band[r] = regions[r].orient_band;
-      if (regions[r].orient_band < 0 || regions[r].conflict || opts.check_with_field) {
-        pts.push_back(regions[r].probe);
-        faces.push_back(regions[r].face);
-        which.push_back(uint32_t(r));
+  // Each region's band: from the orientation of the pieces that bound it,
+  // checked (or, where no piece bounds it, decided) by f at its probe point.
+  // Done per block, so the probes stay small and are evaluated in parallel.
+  auto decide_bands = [&](FaceBlock& blk) {
+    thread_local std::vector<Vec3> pts;
+    thread_local std::vector<uint32_t> faces, which;
+    thread_local std::vector<double> vals;
+    thread_local std::vector<Vec3> grads;
+    pts.clear(), faces.clear(), which.clear();
+    for (uint32_t r = 0; r < blk.regions.size(); ++r) {
+      Region& reg = blk.regions[r];
+      if (reg.orient_band >= 0 && !reg.conflict) reg.band = reg.orient_band;
+      if (reg.orient_band < 0 || reg.conflict || opts.check_with_field) {
+        pts.push_back(reg.probe);
+        faces.push_back(reg.face);
+        which.push_back(r);
       }
     }
-    std::vector<double> vals(pts.size());
-    std::vector<Vec3> grads(pts.size());
-    const size_t batch = 4096;
-    for (size_t s = 0; s < pts.size(); s += batch) {
-      size_t n = std::min(batch, pts.size() - s);
-      field.evaluate({pts.data() + s, n}, {faces.data() + s, n}, {vals.data() + s, n},
-                     {grads.data() + s, n});
-    }
+    vals.resize(pts.size());
+    grads.resize(pts.size());
+    field.evaluate(pts, faces, vals, grads);
     for (size_t i = 0; i < which.size(); ++i) {
-      const uint32_t r = which[i];
+      Region& reg = blk.regions[which[i]];
       if (!std::isfinite(vals[i])) continue;
       const int fb = band_of_value(vals[i]);
-      if (region_band[r] < 0) region_band[r] = fb;
-      else if (region_band[r] != fb) ++out.stats.band_mismatches;
+      if (reg.band < 0) reg.band = fb;
+      else if (reg.band != fb) ++blk.stats.band_mismatches;
+    }
+  };
+
+  ParallelOptions par;
+  par.pool = opts.pool;
+  par.max_threads = opts.threads;
+  par.grain = 1;
+  par.cancel = opts.cancel;
+  parallel_for(blocks.size(), [&](size_t b0, size_t b1) {
+    for (size_t b = b0; b < b1; ++b) {
+      FaceBlock& blk = blocks[b];
+      const size_t f_end = std::min(nf, (b + 1) * kBlockFaces);
+      try {
+        for (size_t f = b * kBlockFaces; f < f_end; ++f) cut_face(f, blk);
+        decide_bands(blk);
+      } catch (...) {
+        blk.error = std::current_exception();
+      }
+    }
+  }, par);
+
+  // The blocks stay where they are (copying them into one array would cost
+  // more than the rest of the cut for one isovalue): their new-vertex ids are
+  // shifted in place to global ones, and only the new vertices, few, are
+  // appended to the extra vertices.
+  {
+    size_t num_new = 0;
+    for (const FaceBlock& blk : blocks) {
+      if (blk.error) std::rethrow_exception(blk.error);
+      num_new += blk.new_pos.size();
+    }
+    extra_pos.reserve(extra_pos.size() + num_new);
+    extra_recipe.reserve(extra_recipe.size() + num_new);
+    for (FaceBlock& blk : blocks) {
+      const uint32_t vertex_offset = uint32_t(nv + extra_pos.size()) - base_ng;
+      if (vertex_offset != 0)
+        for (OutTriangle& t : blk.tris)
+          for (uint32_t& g : t.g)
+            if (g >= base_ng) g += vertex_offset;
+      extra_pos.insert(extra_pos.end(), blk.new_pos.begin(), blk.new_pos.end());
+      extra_recipe.insert(extra_recipe.end(), blk.new_recipe.begin(), blk.new_recipe.end());
+      std::vector<Vec3>().swap(blk.new_pos);
+      std::vector<Recipe>().swap(blk.new_recipe);
+      const CutResult::Stats& bs = blk.stats;
+      out.stats.skipped_faces += bs.skipped_faces;
+      out.stats.cut_faces += bs.cut_faces;
+      out.stats.regions += bs.regions;
+      out.stats.constraint_vertices += bs.constraint_vertices;
+      out.stats.steiner_points += bs.steiner_points;
+      out.stats.failed_faces += bs.failed_faces;
+      out.stats.band_mismatches += bs.band_mismatches;
     }
   }
 
@@ -496,40 +554,55 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
   out.sorted_isovalues = sorted;
   out.bands.resize(num_bands);
   out.band_original_vertex.resize(num_bands);
-  const size_t ng = gpos.size();
+  const size_t ng = nv + extra_pos.size();
   std::vector<uint32_t> local(ng, kNoFace);
-  std::vector<std::vector<uint32_t>> band_tris(num_bands);
-  for (size_t i = 0; i < tris.size(); ++i) {
-    int b = region_band[tris[i].region];
-    if (b < 0) {
-      ++out.stats.skipped_faces;
-      continue;
-    }
-    band_tris[b].push_back(uint32_t(i));
+  std::vector<std::vector<const OutTriangle*>> band_tris(num_bands);
+  {
+    std::vector<size_t> band_size(num_bands, 0);
+    for (const FaceBlock& blk : blocks)
+      for (const OutTriangle& t : blk.tris) {
+        const int b = blk.regions[t.region].band;
+        if (b >= 0) ++band_size[b];
+        else ++out.stats.skipped_faces;
+      }
+    for (size_t b = 0; b < num_bands; ++b) band_tris[b].reserve(band_size[b]);
+    for (const FaceBlock& blk : blocks)
+      for (const OutTriangle& t : blk.tris)
+        if (const int b = blk.regions[t.region].band; b >= 0) band_tris[b].push_back(&t);
   }
   double min_angle_sine = 1;
   for (size_t b = 0; b < num_bands; ++b) {
     TriangleMesh& m = out.bands[b];
     std::vector<uint32_t>& orig = out.band_original_vertex[b];
+    // The band's vertices in increasing global id: mark, then one scan
+    // (cheaper than sorting them).
+    size_t num_used = 0;
+    for (const OutTriangle* t : band_tris[b])
+      for (uint32_t g : t->g)
+        if (local[g] == kNoFace) local[g] = 0, ++num_used;
     std::vector<uint32_t> used;
-    for (uint32_t i : band_tris[b])
-      for (uint32_t g : tris[i].g)
-        if (local[g] == kNoFace) {
-          local[g] = 0;
-          used.push_back(g);
-        }
-    std::sort(used.begin(), used.end());
-    for (size_t j = 0; j < used.size(); ++j) local[used[j]] = uint32_t(j);
+    used.reserve(num_used);
+    for (uint32_t g = 0; g < ng; ++g)
+      if (local[g] != kNoFace) {
+        local[g] = uint32_t(used.size());
+        used.push_back(g);
+      }
+    orig.reserve(used.size());
     m.positions.reserve(3 * used.size());
     for (uint32_t g : used) {
-      m.positions.insert(m.positions.end(), {gpos[g].x, gpos[g].y, gpos[g].z});
+      const Vec3 x = output_position(g);
+      m.positions.insert(m.positions.end(), {x.x, x.y, x.z});
       orig.push_back(g < nv ? g : kNoFace);
     }
     auto interp = [&](const auto& src, int dim, auto& dst) {
       if (src.empty()) return;
       dst.reserve(dim * used.size());
       for (uint32_t g : used) {
-        const Recipe& r = recipe[g];
+        if (g < nv) {  // an input vertex keeps its attributes
+          for (int d = 0; d < dim; ++d) dst.push_back(src[size_t(dim) * g + d]);
+          continue;
+        }
+        const Recipe& r = extra_recipe[g - nv];
         for (int d = 0; d < dim; ++d) {
           double s = 0;
           for (int k = 0; k < 3; ++k)
@@ -548,11 +621,12 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     interp(mesh.uvs, 2, m.uvs);
     interp(mesh.colors, 4, m.colors);
     m.triangles.reserve(3 * band_tris[b].size());
-    for (uint32_t i : band_tris[b]) {
-      const auto& g = tris[i].g;
+    for (const OutTriangle* t : band_tris[b]) {
+      const auto& g = t->g;
       m.triangles.insert(m.triangles.end(), {local[g[0]], local[g[1]], local[g[2]]});
       min_angle_sine =
-          std::min(min_angle_sine, triangle_min_angle_sine(gpos[g[0]], gpos[g[1]], gpos[g[2]]));
+          std::min(min_angle_sine, triangle_min_angle_sine(output_position(g[0]), output_position(g[1]),
+                                                      output_position(g[2])));
     }
     for (uint32_t g : used) local[g] = kNoFace;
     out.stats.faces_out += m.num_faces();
@@ -563,22 +637,41 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
   out.stats.area_in = surface_area(mesh);
 
   if (opts.seam_mesh) {
-    TriangleMesh& s = out.seam_mesh;
-    const bool has_n = !mesh.normals.empty(), has_uv = !mesh.uvs.empty(), has_c = !mesh.colors.empty();
-    for (size_t b = 0; b < num_bands; ++b) {
-      const TriangleMesh& m = out.bands[b];
-      const uint32_t base = uint32_t(s.num_vertices());
-      s.positions.insert(s.positions.end(), m.positions.begin(), m.positions.end());
-      if (has_n) s.normals.insert(s.normals.end(), m.normals.begin(), m.normals.end());
-      if (has_uv) s.uvs.insert(s.uvs.end(), m.uvs.begin(), m.uvs.end());
-      if (has_c) s.colors.insert(s.colors.end(), m.colors.begin(), m.colors.end());
-      for (uint32_t v : m.triangles) s.triangles.push_back(base + v);
-      s.num_faces();
-      out.seam_face_band.insert(out.seam_face_band.end(), m.num_faces(), uint32_t(b));
-    }
+    SeamMesh joined = join_bands(out.bands);
+    out.seam_mesh = std::move(joined.mesh);
+    out.seam_face_band = std::move(joined.face_band);
   }
   out.stats.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return out;
+}
+
+SeamMesh join_bands(const std::vector<TriangleMesh>& bands) {
+  SeamMesh out;
+  TriangleMesh& s = out.mesh;
+  auto all_have = [&](auto member) {
+    return !bands.empty() &&
+           std::all_of(bands.begin(), bands.end(), [&](const TriangleMesh& m) {
+             return !(m.*member).empty() || m.num_vertices() == 0;
+           });
+  };
+  const bool has_n = all_have(&TriangleMesh::normals), has_uv = all_have(&TriangleMesh::uvs),
+             has_c = all_have(&TriangleMesh::colors);
+  size_t nv = 0, nf = 0;
+  for (const TriangleMesh& m : bands) nv += m.num_vertices(), nf += m.num_faces();
+  s.positions.reserve(3 * nv);
+  s.triangles.reserve(3 * nf);
+  out.face_band.reserve(nf);
+  for (size_t b = 0; b < bands.size(); ++b) {
+    const TriangleMesh& m = bands[b];
+    const uint32_t base = uint32_t(s.num_vertices());
+    s.positions.insert(s.positions.end(), m.positions.begin(), m.positions.end());
+    if (has_n) s.normals.insert(s.normals.end(), m.normals.begin(), m.normals.end());
+    if (has_uv) s.uvs.insert(s.uvs.end(), m.uvs.begin(), m.uvs.end());
+    if (has_c) s.colors.insert(s.colors.end(), m.colors.begin(), m.colors.end());
+    for (uint32_t v : m.triangles) s.triangles.push_back(base + v);
+    out.face_band.insert(out.face_band.end(), m.num_faces(), uint32_t(b));
+  }
   return out;
 }
 
