@@ -37,6 +37,7 @@ double seconds_since(Clock::time_point t0) {
 
 constexpr uint32_t kNone = kNoFace;
 constexpr size_t kEvalBatch = 1024;
+constexpr size_t kProbeGroup = 4;  // faces per group bound of the loop search
 
 // Local orthonormal frame of a face: origin at corner 0, x along edge 0.
 struct FaceFrame {
@@ -185,11 +186,25 @@ size_t refine_points(Extraction& ex, std::vector<RefinePoint>& pts, double c) {
   const double target = 1e-3 * tol;
   std::vector<Vec3> pos(n);
   std::vector<uint32_t> faces(n);
-  std::vector<double> s(n), st(n), step(n, 1.0);
-  std::vector<Vec3> g(n), gt(n);
+  std::vector<double> s(n), step(n, 1.0);
+  std::vector<Vec3> g(n);
   for (size_t i = 0; i < n; ++i) {
     pos[i] = pts[i].p;
     faces[i] = pts[i].face;
+  }
+  // Unit normal of each point's face, once rather than every iteration
+  // (points of one face are consecutive).
+  std::vector<Vec3> normal(n);
+  for (size_t i = 0; i < n; ++i) {
+    if (i > 0 && faces[i] == faces[i - 1]) {
+      normal[i] = normal[i - 1];
+      continue;
+    }
+    const uint32_t f = faces[i];
+    Vec3 a = ex.mesh.vertex(ex.mesh.corner(f, 0)), b = ex.mesh.vertex(ex.mesh.corner(f, 1)),
+         cc = ex.mesh.vertex(ex.mesh.corner(f, 2));
+    Vec3 nrm = cross(b - a, cc - a);
+    normal[i] = (1.0 / norm(nrm)) * nrm;
   }
   ex.evaluate(pos, faces, s, g);
   for (size_t i = 0; i < n; ++i) s[i] -= c;
@@ -210,8 +225,7 @@ size_t refine_points(Extraction& ex, std::vector<RefinePoint>& pts, double c) {
       const uint32_t f = faces[i];
       Vec3 a = ex.mesh.vertex(ex.mesh.corner(f, 0)), b = ex.mesh.vertex(ex.mesh.corner(f, 1)),
            cc = ex.mesh.vertex(ex.mesh.corner(f, 2));
-      Vec3 nrm = cross(b - a, cc - a);
-      nrm = (1.0 / norm(nrm)) * nrm;
+      const Vec3 nrm = normal[i];
       Vec3 t = g[i] - dot(g[i], nrm) * nrm;
       double t2 = norm2(t);
       Vec3 q = pos[i];
@@ -354,22 +368,36 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
   std::vector<uint8_t> hit(ne, 0);
   edge_nan.assign(ne, 0);
   const size_t edges_per_chunk = std::max<size_t>(1, kEvalBatch / std::max(1, n));
+  std::vector<double> uniform_t(n);
+  for (int j = 0; j < n; ++j) uniform_t[j] = double(j + 1) / double(n + 1);
   p.grain = edges_per_chunk;
   if (n > 0) {
     parallel_for(
         ne,
         [&](size_t b, size_t e) {
+          // Per-thread buffers, reused across chunks and calls: allocating and
+          // zeroing them for every 1K points cost a quarter of the evaluation.
+          struct Buffers {
+            std::vector<Vec3> pts, grads;
+            std::vector<uint32_t> faces;
+            std::vector<double> vals;
+          };
+          thread_local Buffers buf;
           const size_t m = (e - b) * n;
-          std::vector<Vec3> pts(m), grads(m);
-          std::vector<uint32_t> faces(m);
-          std::vector<double> vals(m);
+          if (buf.pts.size() < m) {
+            buf.pts.resize(m), buf.grads.resize(m), buf.faces.resize(m), buf.vals.resize(m);
+          }
+          std::span<Vec3> pts(buf.pts.data(), m), grads(buf.grads.data(), m);
+          std::span<uint32_t> faces(buf.faces.data(), m);
+          std::span<double> vals(buf.vals.data(), m);
           size_t used = 0;
           for (size_t ed = b; ed < e; ++ed) {
-            const uint32_t edge = static_cast<uint32_t>(ed);
-            uint32_t face = ex.edge_face(ed);
+            const Edge& edg = ex.et.edges[ed];
+            const Vec3 a = ex.mesh.vertex(edg.v0), c1 = ex.mesh.vertex(edg.v1);
+            const uint32_t face = ex.edge_face(ed);
             for (int j = 0; j < n; ++j) {
               size_t id = (ed - b) * n + j;
-              pts[id] = ex.edge_point(edge, double(j + 1) / double(n + 1));
+              pts[id] = lerp(a, c1, uniform_t[j]);  // as edge_point
               faces[id] = face;
             }
             used += ex.edge_ok(ed);
@@ -529,11 +557,11 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
     };
     std::vector<Candidate> cands;
     for (uint32_t e = 0; e < ne; ++e) {
-      const Edge& ed = ex.et.edges[e];
-      const Vec3 dir = ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0);
       const int n = ex.edge_sample_count(e);
       if (n == 0 && ex.per_edge > 0) continue;  // inactive: no isovalue in its range
       if (!ex.edge_ok(e)) continue;
+      const Edge& ed = ex.et.edges[e];
+      const Vec3 dir = ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0);
       auto id_at = [&](int k) { return k == 0 ? ed.v0 : (k == n + 1 ? ed.v1 : ex.edge_sample(e, k - 1)); };
       auto t_at = [&](int k) { return k == 0 ? 0.0 : (k == n + 1 ? 1.0 : ex.sample_t(e, k - 1)); };
       for (int k = 0; k <= n; ++k) {
@@ -690,6 +718,9 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
   out.edge_crossing_offset.assign(ne + 1, 0);
   for (size_t e = 0; e < ne; ++e) {
     if (edge_nan[e] || !ex.edge_ok(e)) continue;
+    // An edge left without samples has no isovalue in its range, so no sign
+    // change (vertices at c are crossings of their own, above).
+    if (ex.per_edge > 0 && ex.edge_sample_count(static_cast<uint32_t>(e)) == 0) continue;
     const Edge& ed = ex.et.edges[e];
     double last_t = 0, last_s = 0;
     int last_sign = 0;
@@ -785,6 +816,13 @@ struct FaceWork {
   std::vector<uint32_t> item_gap;   // gap of each item (last site at or before)
   std::vector<Event> events;
   std::vector<int32_t> gap_event;   // event index per gap or -1
+  // Scratch, kept across the faces of a chunk.
+  std::vector<uint32_t> candidate;  // build_boundary: crossing item per gap
+  std::vector<Vec2> pos2;
+  std::vector<double> radius, site_dd;
+  struct SignSites {
+    std::vector<double> x, y, s;  // 2D position and |f - c| of the sites of one sign
+  } sign_sites[2];
 };
 
 // Builds the ccw boundary of face f: corners, Steiner samples and crossings.
@@ -851,7 +889,8 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
   // One event per gap whose sites differ in sign.
   w.events.clear();
   w.gap_event.assign(m, -1);
-  std::vector<uint32_t> candidate(m, kNone);
+  std::vector<uint32_t>& candidate = w.candidate;
+  candidate.assign(m, kNone);
   for (uint32_t i = 0; i < w.items.size(); ++i) {
     const BoundaryItem& it = w.items[i];
     if (it.crossing == kNone) continue;
@@ -884,28 +923,55 @@ struct FaceResult {
   size_t interior_loops = 0;
 };
 
-double site_radius(const Extraction& ex, const FaceFrame& fr, const FaceWork& w, uint32_t site,
-                   double c, const std::vector<Vec2>& pos2) {
-  const BoundaryItem& it = w.items[w.site_item[site]];
-  double s = std::abs(ex.value[it.sample] - c);
-  // The isoline separates opposite-sign sites, so the nearest one bounds the
-  // distance from above.
-  double d_opp = INFINITY, s_opp = 0;
-  for (uint32_t j = 0; j < w.site_item.size(); ++j) {
-    const BoundaryItem& o = w.items[w.site_item[j]];
-    if (o.sign == it.sign) continue;
-    Vec2 d = pos2[j] - pos2[site];
-    double dd = dot(d, d);
-    if (dd < d_opp) d_opp = dd, s_opp = std::abs(ex.value[o.sample] - c);
+// Radius (estimated distance to the isoline) of every boundary site, from
+// its sample's |f - c| and tangential gradient (Eq. 4).
+void site_radii(const Extraction& ex, const FaceFrame& fr, FaceWork& w, double c,
+                std::span<const Vec2> pos2, std::vector<double>& radius) {
+  const size_t m = w.site_item.size();
+  // The sites of each sign as flat arrays, in site order, so that the
+  // nearest-opposite search below is a tight loop over the other sign only.
+  auto& side = w.sign_sites;  // [0]: positive, [1]: negative
+  for (auto& sd : side) sd.x.clear(), sd.y.clear(), sd.s.clear();
+  for (size_t i = 0; i < m; ++i) {
+    const BoundaryItem& it = w.items[w.site_item[i]];
+    auto& sd = side[it.sign > 0 ? 0 : 1];
+    sd.x.push_back(pos2[i].x), sd.y.push_back(pos2[i].y);
+    sd.s.push_back(std::abs(ex.value[it.sample] - c));
   }
-  d_opp = std::sqrt(d_opp);
-  double gt = norm(fr.tangential(ex.grad[it.sample]));
-  double r = s / gt;
-  if (!std::isfinite(r) || !(gt > 0)) {
-    // Vanishing gradient: secant estimate toward the nearest opposite site.
-    r = std::isfinite(d_opp) ? d_opp * s / (s + s_opp) : 0;
+  radius.resize(m);
+  size_t next[2] = {0, 0};
+  for (size_t i = 0; i < m; ++i) {
+    const BoundaryItem& it = w.items[w.site_item[i]];
+    const int own = it.sign > 0 ? 0 : 1;
+    const double s = side[own].s[next[own]++];
+    const auto& opp = side[1 - own];
+    // The isoline separates opposite-sign sites, so the nearest one bounds the
+    // distance from above (the first of equally near ones, as in site order).
+    // Two passes: a branch-free minimum, then its first index.
+    const size_t no = opp.x.size();
+    std::vector<double>& dd = w.site_dd;
+    dd.resize(no);
+    double d_opp = INFINITY, s_opp = 0;
+    const double x = pos2[i].x, y = pos2[i].y;
+    for (size_t j = 0; j < no; ++j) {
+      const double dx = opp.x[j] - x, dy = opp.y[j] - y;
+      dd[j] = dx * dx + dy * dy;
+      d_opp = std::min(d_opp, dd[j]);
+    }
+    for (size_t j = 0; j < no; ++j)
+      if (dd[j] == d_opp) {
+        s_opp = opp.s[j];
+        break;
+      }
+    d_opp = std::sqrt(d_opp);
+    double gt = norm(fr.tangential(ex.grad[it.sample]));
+    double r = s / gt;
+    if (!std::isfinite(r) || !(gt > 0)) {
+      // Vanishing gradient: secant estimate toward the nearest opposite site.
+      r = std::isfinite(d_opp) ? d_opp * s / (s + s_opp) : 0;
+    }
+    radius[i] = std::min(r, d_opp);
   }
-  return std::min(r, d_opp);
 }
 
 // A sample inside a face whose sign differs from the face's boundary: the
@@ -962,7 +1028,8 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   if (w.events.empty() && hidden.empty()) return;
   const FaceFrame fr = face_frame(ex.mesh, f);
   const uint32_t m = static_cast<uint32_t>(w.site_item.size());
-  std::vector<Vec2> pos2(m);
+  std::vector<Vec2>& pos2 = w.pos2;
+  pos2.resize(m);
   // Steiner samples are bulged outward by a negligible parabola so that all
   // boundary sites are strictly convex: with exact predicates, rounding would
   // otherwise put some just inside the hull and break the hull-gap mapping.
@@ -976,11 +1043,11 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
       pos2[i] = pos2[i] + (1e-9 * it.t * (1 - it.t)) * outward;
     }
   }
+  std::vector<double>& radius = w.radius;
+  site_radii(ex, fr, w, c, pos2, radius);
   std::vector<PowerSite> sites(m);
-  for (uint32_t i = 0; i < m; ++i) {
-    double r = site_radius(ex, fr, w, i, c, pos2);
-    sites[i] = {pos2[i], r * r, static_cast<int8_t>(w.items[w.site_item[i]].sign), i};
-  }
+  for (uint32_t i = 0; i < m; ++i)
+    sites[i] = {pos2[i], radius[i] * radius[i], static_cast<int8_t>(w.items[w.site_item[i]].sign), i};
   // A hidden loop gets a grid of interior samples around it as well, so that
   // its diagram chain runs close to the loop rather than out at the corners.
   std::vector<HiddenSite> around;
@@ -1026,24 +1093,34 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   // from the crossings only adds diagram vertices that thinning would drop:
   // leave those out (the two sites around each crossing always stay, so
   // every crossing keeps a hull edge of its own).
-  std::vector<uint8_t> keep(sites.size(), 1);
-  if (w.events.size() == 2 && hidden.empty() && ex.opts.site_stride > 1) {
+  const bool stride = w.events.size() == 2 && hidden.empty() && ex.opts.site_stride > 1;
+  std::vector<uint8_t> keep;
+  if (stride) {
+    keep.assign(sites.size(), 1);
     for (uint32_t i = 0; i < m; ++i) keep[i] = i % ex.opts.site_stride == 0;
     for (const Event& e : w.events) keep[e.gap] = keep[(e.gap + 1) % m] = 1;
   }
   double weight_scale = 1.0;
+  // Only the chord test of ambiguous faces reads the same-sign chords.
+  PowerChainOptions pco;
+  pco.same_sign_chords = ambiguous;
   auto build = [&]() {
-    std::vector<PowerSite> scaled;
-    scaled.reserve(sites.size());
-    for (size_t i = 0; i < sites.size(); ++i)
-      if (i >= keep.size() || keep[i]) scaled.push_back(sites[i]);
-    for (PowerSite& st : scaled) st.weight *= weight_scale;
-    PowerChains res = power_bisector_chains(scaled);
+    PowerChains res;
+    if (!stride && weight_scale == 1.0) {
+      res = power_bisector_chains(sites, pco);  // the common case: no copy
+    } else {
+      std::vector<PowerSite> scaled;
+      scaled.reserve(sites.size());
+      for (size_t i = 0; i < sites.size(); ++i)
+        if (i >= keep.size() || keep[i]) scaled.push_back(sites[i]);
+      for (PowerSite& st : scaled) st.weight *= weight_scale;
+      res = power_bisector_chains(scaled, pco);
+    }
     while (ambiguous && (res.hidden_sites > 0 || !res.ok) && weight_scale > 0) {
       weight_scale = weight_scale > 0.01 ? weight_scale * 0.25 : 0.0;
-      scaled = sites;
+      std::vector<PowerSite> scaled = sites;
       for (PowerSite& st : scaled) st.weight *= weight_scale;
-      res = power_bisector_chains(scaled);
+      res = power_bisector_chains(scaled, pco);
     }
     return res;
   };
@@ -1919,7 +1996,8 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
 
     // Candidate faces: both signs among the boundary samples.
     t0 = Clock::now();
-    std::vector<uint8_t> kind(mesh.num_faces(), 0);  // 1 candidate, 2 entirely at c
+    std::vector<uint8_t> kind(mesh.num_faces(), 0);  // 1 candidate, 2 entirely at c, 3 probe
+    const bool search_loops = opts.method == IsolineMethod::power && opts.find_hidden_components;
     const double ztol = opts.zero_tolerance;
     parallel_for(
         mesh.num_faces(),
@@ -1942,36 +2020,60 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
               pos |= sg > 0, neg |= sg < 0;
             }
             kind[f] = pos && neg ? 1 : (!pos && !neg ? 2 : 0);
+            if (kind[f] != 0 || !search_loops) continue;
+            // Faces whose boundary has one sign but whose interval range
+            // holds c may hide a loop: they are searched (kind 3) unless this
+            // Lipschitz prefilter rules them out: f cannot reach c inside the
+            // face if every corner is farther from c than
+            // reach * edge * |grad f|.
+            if (opts.hidden_search_reach > 0) {
+              // Maxima of squares, one root each: sqrt is monotone and
+              // correctly rounded, so this equals the max of the norms.
+              double gap = INFINITY, slope2 = 0, edge2 = 0;
+              for (int k = 0; k < 3; ++k) {
+                uint32_t v = mesh.corner(f, k);
+                gap = std::min(gap, std::abs(ex.value[v] - c));
+                slope2 = std::max(slope2, norm2(ex.grad[v]));
+                edge2 = std::max(edge2, norm2(mesh.vertex(mesh.corner(f, (k + 1) % 3)) - mesh.vertex(v)));
+              }
+              if (gap > opts.hidden_search_reach * std::sqrt(edge2) * std::sqrt(slope2)) continue;
+            }
+            kind[f] = 3;
           }
         },
         ParallelOptions{opts.pool, opts.threads, 1024, opts.cancel});
-    // Faces whose boundary has one sign but whose interval range holds c may
-    // hide a loop: search them.
     std::vector<uint32_t> probe;
-    if (opts.method == IsolineMethod::power && opts.find_hidden_components) {
-      for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
-        if (kind[f] != 0 || ex.et.degenerate[f] || face_nan[f]) continue;
-        if (opts.hidden_search_reach > 0) {
-          // Lipschitz prefilter: f cannot reach c inside the face if every
-          // corner is farther from c than reach * edge * |grad f|.
-          double gap = INFINITY, slope = 0, edge = 0;
-          for (int k = 0; k < 3; ++k) {
-            uint32_t v = mesh.corner(f, k);
-            gap = std::min(gap, std::abs(ex.value[v] - c));
-            slope = std::max(slope, norm(ex.grad[v]));
-            edge = std::max(edge, norm(mesh.vertex(mesh.corner(f, (k + 1) % 3)) - mesh.vertex(v)));
-          }
-          if (gap > opts.hidden_search_reach * edge * slope) continue;
-        }
-        probe.push_back(static_cast<uint32_t>(f));
-      }
-    }
+    if (search_loops)
+      for (size_t f = ex.face_begin; f < ex.face_end; ++f)
+        if (kind[f] == 3) probe.push_back(static_cast<uint32_t>(f));
     std::vector<std::vector<HiddenSite>> probe_sites(probe.size());
     std::vector<uint8_t> probe_unresolved(probe.size(), 0);
     parallel_for(
         probe.size(),
         [&](size_t b, size_t e) {
+          // Consecutive probes are mostly neighbours: one bound over the box
+          // of a few of them rules them all out at once when it excludes c
+          // (it encloses f over each face's box as well, so nothing it rules
+          // out could hold a loop); otherwise each face is searched.
+          auto group_excludes_c = [&](size_t gb, size_t ge) {
+            Box3 box{{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}};
+            for (size_t i = gb; i < ge; ++i)
+              for (int k = 0; k < 3; ++k) {
+                const Vec3 p = mesh.vertex(mesh.corner(probe[i], k));
+                box.lo = {std::min(box.lo.x, p.x), std::min(box.lo.y, p.y), std::min(box.lo.z, p.z)};
+                box.hi = {std::max(box.hi.x, p.x), std::max(box.hi.y, p.y), std::max(box.hi.z, p.z)};
+              }
+            std::optional<Interval> r = ex.field.range(box);
+            return r && std::isfinite(r->lo) && std::isfinite(r->hi) && !r->contains(c);
+          };
           for (size_t i = b; i < e; ++i) {
+            if ((i - b) % kProbeGroup == 0) {
+              const size_t ge = std::min(e, i + kProbeGroup);
+              if (ge - i > 1 && group_excludes_c(i, ge)) {
+                i = ge - 1;
+                continue;
+              }
+            }
             const uint32_t f = probe[i];
             Vec3 corner[3];
             for (int k = 0; k < 3; ++k) corner[k] = mesh.vertex(mesh.corner(f, k));
