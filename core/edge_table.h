@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "core/isolines.h"
@@ -16,8 +17,8 @@ struct EdgeTable {
   std::vector<uint32_t> face_edges;    ///< 3 * F: edge of face f's local edge k, which runs
                                        ///< from corner k to corner (k+1)%3; kNoFace for
                                        ///< skipped (degenerate) faces.
-  std::vector<uint32_t> edge_face_offsets;  ///< E + 1: faces of edge e are
-  std::vector<uint32_t> edge_faces;         ///< edge_faces[offsets[e] .. offsets[e+1]).
+  std::vector<uint32_t> edge_face;     ///< E: smallest face of the edge. All faces of a few
+                                       ///< edges: edge_faces().
   std::vector<uint32_t> vertex_face;   ///< V: smallest non-degenerate face using the
                                        ///< vertex, kNoFace if none.
   std::vector<uint8_t> degenerate;     ///< F: 1 if the face is skipped (zero area or
@@ -28,14 +29,25 @@ struct EdgeTable {
   bool reversed(const TriangleMesh& mesh, size_t f, int k) const {
     return mesh.corner(f, k) > mesh.corner(f, (k + 1) % 3);
   }
-  size_t num_edge_faces(uint32_t e) const {
-    return edge_face_offsets[e + 1] - edge_face_offsets[e];
-  }
 };
 
 /// Builds the edge table in O(F) (plus small per-vertex sorts). A face is
 /// degenerate if two corners coincide by index or its area is zero relative
 /// to its longest edge; such faces get no edges and are counted.
 EdgeTable build_edge_table(const TriangleMesh& mesh);
+
+/// The faces of some edges, CSR over the edges asked for: the faces of the
+/// i-th are faces[offsets[i] .. offsets[i + 1]), in increasing order.
+struct EdgeFaces {
+  std::vector<uint32_t> offsets;  ///< size + 1.
+  std::vector<uint32_t> faces;
+  size_t count(size_t i) const { return offsets[i + 1] - offsets[i]; }
+};
+
+/// The faces of `edges` (edge ids, increasing, no repeats) in one pass over
+/// the faces: O(F + E) time, about E bytes besides the result. Meant for the
+/// few edges that need all their faces; a mesh-wide table of them would
+/// cost 12 bytes an edge for the whole extraction.
+EdgeFaces edge_faces(const EdgeTable& table, std::span<const uint32_t> edges);
 
 }  // namespace isoslice

@@ -140,7 +140,7 @@ struct Extraction {
   }
   double sample_t(uint32_t e, int j) const { return sample_param[sample_offset[e] + j]; }
   // The face passed as context for points on edge e (its first face).
-  uint32_t edge_face(uint32_t e) const { return et.edge_faces[et.edge_face_offsets[e]]; }
+  uint32_t edge_face(uint32_t e) const { return et.edge_face[e]; }
   Vec3 edge_point(uint32_t e, double t) const {
     const Edge& ed = et.edges[e];
     return lerp(mesh.vertex(ed.v0), mesh.vertex(ed.v1), t);
@@ -1621,6 +1621,7 @@ void enforce_tolerance(Extraction& ex, std::vector<CurvePiece>& pieces,
 void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, uint32_t iso,
                       const std::vector<uint8_t>& edge_nan, std::vector<CurvePiece>& out) {
   const double ztol = ex.opts.zero_tolerance;
+  std::vector<uint32_t> at_c;
   for (uint32_t e = 0; e < ex.et.edges.size(); ++e) {
     const Edge& ed = ex.et.edges[e];
     if (edge_nan[e] || cr.vertex_crossing[ed.v0] == kNone || cr.vertex_crossing[ed.v1] == kNone)
@@ -1629,13 +1630,18 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
     bool all_zero = true;
     for (int j = 0; j < ex.edge_sample_count(e) && all_zero; ++j)
       all_zero = sign_of(ex.value[ex.edge_sample(e, j)] - c, ztol) == 0;
-    if (!all_zero) continue;
+    if (all_zero) at_c.push_back(e);
+  }
+  // Only these edges need all their faces.
+  const EdgeFaces faces_at_c = edge_faces(ex.et, at_c);
+  for (size_t i = 0; i < at_c.size(); ++i) {
+    const uint32_t e = at_c[i];
     int seen_pos = 0, seen_neg = 0;
     int first_side = 0;
     uint32_t from = 0, to = 0;
-    const size_t nfaces = ex.et.num_edge_faces(e);
-    for (uint32_t q = ex.et.edge_face_offsets[e]; q < ex.et.edge_face_offsets[e + 1]; ++q) {
-      uint32_t f = ex.et.edge_faces[q];
+    const size_t nfaces = faces_at_c.count(i);
+    for (uint32_t q = faces_at_c.offsets[i]; q < faces_at_c.offsets[i + 1]; ++q) {
+      uint32_t f = faces_at_c.faces[q];
       int k = 0;
       while (ex.et.face_edges[3 * f + k] != e) ++k;
       // Side sign: the opposite corner, else the samples of the next edges.
@@ -1668,51 +1674,58 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
 }
 
 // E_avg, E_max and the distance bound over points along every segment.
+// The points go through in batches of a whole number of evaluation chunks,
+// so memory stays small and every point is evaluated exactly as in one batch.
 void error_statistics(Extraction& ex, const IsolineResult& r, IsolineStats& st) {
   const int k = std::max(1, ex.opts.error_samples_per_segment);
+  constexpr size_t kBatch = 64 * kEvalBatch;
   SegmentSamples ss;
   std::vector<uint32_t> iso_of;
+  double sum = 0, emax = 0, dmax = 0;
+  size_t counted = 0;
+  uint32_t frame_face = kNone;  // consecutive samples share faces: reuse the frame
+  FaceFrame frame{};
+  auto flush = [&] {
+    ss.values.resize(ss.points.size());
+    ss.grads.resize(ss.points.size());
+    ex.evaluate(ss.points, ss.faces, ss.values, ss.grads);
+    for (size_t i = 0; i < ss.points.size(); ++i) {
+      double e = std::abs(ss.values[i] - r.isovalues[iso_of[i]]);
+      if (!std::isfinite(e)) continue;
+      sum += e;
+      emax = std::max(emax, e);
+      ++counted;
+      Vec3 g = ss.grads[i];
+      if (ss.faces[i] != kNone) {
+        if (ss.faces[i] != frame_face) frame = face_frame(ex.mesh, frame_face = ss.faces[i]);
+        g = frame.tangential(g);
+      }
+      dmax = std::max(dmax, distance_bound_at(e, norm(g), ss.end_distance[i]));
+    }
+    ss.points.clear();
+    ss.faces.clear();
+    ss.end_distance.clear();
+    iso_of.clear();
+  };
+  auto add = [&](Vec3 p, uint32_t face, double end_distance, uint32_t iso) {
+    ss.points.push_back(p);
+    ss.faces.push_back(face);
+    ss.end_distance.push_back(end_distance);
+    iso_of.push_back(iso);
+    if (ss.points.size() == kBatch) flush();
+  };
   for (const Polyline& pl : r.polylines) {
     const size_t n = pl.points.size();
     const size_t nseg = pl.closed ? n : (n == 0 ? 0 : n - 1);
     for (size_t j = 0; j < nseg; ++j) {
       Vec3 a = pl.points[j], b = pl.points[(j + 1) % n];
       const double len = norm(b - a);
-      for (int i = 0; i < k; ++i) {
-        ss.points.push_back(lerp(a, b, double(i) / k));
-        ss.faces.push_back(pl.faces[j]);
-        ss.end_distance.push_back(len * std::min(i, k - i) / k);
-        iso_of.push_back(pl.iso);
-      }
+      for (int i = 0; i < k; ++i)
+        add(lerp(a, b, double(i) / k), pl.faces[j], len * std::min(i, k - i) / k, pl.iso);
     }
-    if (!pl.closed && n > 0) {
-      ss.points.push_back(pl.points.back());
-      ss.faces.push_back(pl.faces.empty() ? kNone : pl.faces.back());
-      ss.end_distance.push_back(0);
-      iso_of.push_back(pl.iso);
-    }
+    if (!pl.closed && n > 0) add(pl.points.back(), pl.faces.empty() ? kNone : pl.faces.back(), 0, pl.iso);
   }
-  if (ss.points.empty()) return;
-  ss.values.resize(ss.points.size());
-  ss.grads.resize(ss.points.size());
-  ex.evaluate(ss.points, ss.faces, ss.values, ss.grads);
-  double sum = 0, emax = 0, dmax = 0;
-  size_t counted = 0;
-  uint32_t frame_face = kNone;  // consecutive samples share faces: reuse the frame
-  FaceFrame frame{};
-  for (size_t i = 0; i < ss.points.size(); ++i) {
-    double e = std::abs(ss.values[i] - r.isovalues[iso_of[i]]);
-    if (!std::isfinite(e)) continue;
-    sum += e;
-    emax = std::max(emax, e);
-    ++counted;
-    Vec3 g = ss.grads[i];
-    if (ss.faces[i] != kNone) {
-      if (ss.faces[i] != frame_face) frame = face_frame(ex.mesh, frame_face = ss.faces[i]);
-      g = frame.tangential(g);
-    }
-    dmax = std::max(dmax, distance_bound_at(e, norm(g), ss.end_distance[i]));
-  }
+  if (!ss.points.empty()) flush();
   st.e_avg = counted ? sum / counted : 0;
   st.e_max = emax;
   st.distance_bound = dmax;
@@ -1967,7 +1980,18 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
                  result.polylines);
     st.seconds.chaining += seconds_since(t0);
   }
-  result.edges = ex.et.edges;
+  // The result keeps the edges; the extraction's other arrays go before the
+  // error statistics, which come at the end and would add to their peak.
+  result.edges = std::move(ex.et.edges);
+  ex.et = EdgeTable();
+  std::vector<double>().swap(ex.value);
+  std::vector<Vec3>().swap(ex.grad);
+  std::vector<uint32_t>().swap(ex.sample_offset);
+  std::vector<double>().swap(ex.sample_param);
+  std::vector<uint8_t>().swap(ex.edge_in_range);
+  std::vector<uint8_t>().swap(edge_nan);
+  std::vector<uint8_t>().swap(face_nan);
+  std::vector<double>().swap(plm_interior);
   st.crossings = result.crossings.size();
   st.polylines = result.polylines.size();
   for (const Polyline& pl : result.polylines) {

@@ -64,7 +64,7 @@ Queries make_queries(const TriangleMesh& mesh, int interior_per_face, uint32_t s
     }
   for (uint32_t e = 0; e < et.edges.size(); ++e) {
     q.points.push_back(lerp(mesh.vertex(et.edges[e].v0), mesh.vertex(et.edges[e].v1), 0.37));
-    q.faces.push_back(et.edge_faces[et.edge_face_offsets[e]]);
+    q.faces.push_back(et.edge_face[e]);
     q.kind.push_back(1);
   }
   std::mt19937 rng(seed);

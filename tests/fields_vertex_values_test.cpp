@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <numeric>
 #include <random>
 #include <thread>
 
@@ -165,12 +166,15 @@ TEST(VertexValues, CubicIsContinuousAcrossEveryEdge) {
                    [](Vec3) { return Vec3{}; }};
   VertexValuesField field(m, sample_values(m, a), {}, with(Interp::cubic));
   const EdgeTable et = build_edge_table(m);
+  std::vector<uint32_t> all(et.edges.size());
+  std::iota(all.begin(), all.end(), 0u);
+  const EdgeFaces ef = edge_faces(et, all);
   size_t checked = 0;
   double worst = 0;
   for (size_t e = 0; e < et.edges.size(); ++e) {
-    if (et.num_edge_faces(static_cast<uint32_t>(e)) != 2) continue;
-    const uint32_t f0 = et.edge_faces[et.edge_face_offsets[e]];
-    const uint32_t f1 = et.edge_faces[et.edge_face_offsets[e] + 1];
+    if (ef.count(e) != 2) continue;
+    const uint32_t f0 = ef.faces[ef.offsets[e]];
+    const uint32_t f1 = ef.faces[ef.offsets[e] + 1];
     const Vec3 a0 = m.vertex(et.edges[e].v0), a1 = m.vertex(et.edges[e].v1);
     for (double t : {0.0, 0.13, 0.5, 0.77, 1.0}) {
       const Vec3 p = lerp(a0, a1, t);
