@@ -272,9 +272,17 @@ struct Event {
 // Per-isovalue crossing tables.
 struct IsoCrossings {
   std::vector<uint32_t> vertex_crossing;       // V: crossing id or kNone
-  std::vector<uint32_t> edge_crossing_offset;  // E+1 into edge_crossing_ids
+  std::vector<uint32_t> edge_crossing_edge;    // edge of each edge crossing, increasing
   std::vector<uint32_t> edge_crossing_ids;     // crossing ids, increasing t per edge
   std::vector<Crossing> crossings;             // local to this isovalue
+
+  // Edge e's crossings are edge_crossing_ids[first, last). Crossed edges are
+  // few, so a search beats a table over every edge.
+  std::pair<uint32_t, uint32_t> edge_crossings(uint32_t e) const {
+    auto r = std::equal_range(edge_crossing_edge.begin(), edge_crossing_edge.end(), e);
+    return {static_cast<uint32_t>(r.first - edge_crossing_edge.begin()),
+            static_cast<uint32_t>(r.second - edge_crossing_edge.begin())};
+  }
 };
 
 
@@ -475,10 +483,12 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
         for (int k = 0; k < 3; ++k) active[ex.et.face_edges[3 * f + k]] = 1;
     }
   }
+  std::vector<uint8_t>().swap(hit);
 
   // Pass 2.
   ex.sample_offset.assign(ne + 1, 0);
   for (size_t e = 0; e < ne; ++e) ex.sample_offset[e + 1] = ex.sample_offset[e] + (active[e] ? n : 0);
+  std::vector<uint8_t>().swap(active);  // before the sample arrays grow: that is the phase's peak
   ex.sample_param.resize(ex.sample_offset[ne]);
   for (size_t e = 0; e < ne; ++e)
     for (int j = 0; j < ex.edge_sample_count(static_cast<uint32_t>(e)); ++j)
@@ -687,7 +697,6 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
   }
   // Brackets between consecutive nonzero samples of opposite sign.
   std::vector<Bracket> brackets;
-  out.edge_crossing_offset.assign(ne + 1, 0);
   for (size_t e = 0; e < ne; ++e) {
     if (edge_nan[e] || !ex.edge_ok(e)) continue;
     const Edge& ed = ex.et.edges[e];
@@ -698,7 +707,6 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
       if (sg == 0) return;
       if (last_sign != 0 && sg != last_sign) {
         brackets.push_back({static_cast<uint32_t>(e), last_t, t, last_s, s});
-        ++out.edge_crossing_offset[e + 1];
       }
       last_t = t, last_s = s, last_sign = sg;
     };
@@ -708,7 +716,6 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
       visit(ex.sample_t(edge, j), ex.value[ex.edge_sample(edge, j)] - c);
     visit(1.0, ex.value[ed.v1] - c);
   }
-  for (size_t e = 0; e < ne; ++e) out.edge_crossing_offset[e + 1] += out.edge_crossing_offset[e];
 
   const size_t nb = brackets.size();
   std::vector<double> t(nb);
@@ -764,12 +771,14 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
     t = best_t;
   }
   out.edge_crossing_ids.resize(nb);
+  out.edge_crossing_edge.resize(nb);
   for (size_t i = 0; i < nb; ++i) {
     Crossing cr;
     cr.edge = brackets[i].edge;
     cr.t = t[i];
     cr.position = ex.edge_point(cr.edge, cr.t);
     out.edge_crossing_ids[i] = static_cast<uint32_t>(out.crossings.size());
+    out.edge_crossing_edge[i] = cr.edge;
     out.crossings.push_back(cr);
   }
   return out;
@@ -802,7 +811,8 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
     w.items.push_back(corner);
     uint32_t e = ex.et.face_edges[3 * f + k];
     bool rev = ex.et.reversed(ex.mesh, f, k);
-    uint32_t c0 = cr.edge_crossing_offset[e], c1 = cr.edge_crossing_offset[e + 1];
+    const std::pair<uint32_t, uint32_t> crossed = cr.edge_crossings(e);
+    const uint32_t c0 = crossed.first, c1 = crossed.second;
     const int n = ex.edge_sample_count(e);
     // Merge samples and crossings by parameter along the face's direction.
     int j = 0;
