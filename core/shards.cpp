@@ -155,7 +155,7 @@ IsolineResult merge_isoline_shards(std::vector<IsolineResult> shards) {
   });
   IsolineResult out;
   out.isovalues = first.isovalues;
-  out.edges = first.edges;
+  out.edges = std::move(shards[0].edges);  // shards is ours: no copy
   std::vector<std::vector<uint32_t>> remap(shards.size());
   for (size_t k = 0; k < shards.size(); ++k) remap[k].assign(shards[k].crossings.size(), kNoFace);
   for (size_t a = 0; a < all.size(); ++a) {

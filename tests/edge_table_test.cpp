@@ -1,0 +1,100 @@
+// The edge table against a brute-force map of every face edge.
+#include "core/edge_table.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <map>
+#include <numeric>
+#include <utility>
+#include <vector>
+
+#include "core/shapes.h"
+
+namespace isoslice {
+namespace {
+
+// (v0, v1) with v0 < v1 -> the faces using it, increasing.
+std::map<std::pair<uint32_t, uint32_t>, std::vector<uint32_t>> brute_force(const TriangleMesh& m,
+                                                                          const EdgeTable& t) {
+  std::map<std::pair<uint32_t, uint32_t>, std::vector<uint32_t>> faces;
+  for (uint32_t f = 0; f < m.num_faces(); ++f) {
+    if (t.degenerate[f]) continue;
+    for (int k = 0; k < 3; ++k) {
+      uint32_t a = m.corner(f, k), b = m.corner(f, (k + 1) % 3);
+      faces[{std::min(a, b), std::max(a, b)}].push_back(f);
+    }
+  }
+  return faces;
+}
+
+// A torus with a non-manifold fin on one edge and two degenerate faces.
+TriangleMesh fin_mesh() {
+  TriangleMesh m = make_torus(1.0, 0.3, 12, 8);
+  const uint32_t a = m.corner(0, 0), b = m.corner(0, 1);
+  const uint32_t apex = static_cast<uint32_t>(m.num_vertices());
+  m.positions.insert(m.positions.end(), {0.0, 0.0, 2.0});
+  m.triangles.insert(m.triangles.end(), {a, b, apex, b, b, apex, a, apex, apex});
+  return m;
+}
+
+TEST(EdgeTable, EdgesAreTheUniqueSortedFaceEdgesEachWithItsSmallestFace) {
+  const TriangleMesh m = fin_mesh();
+  const EdgeTable t = build_edge_table(m);
+  EXPECT_EQ(t.num_degenerate, 2u);
+  const auto expected = brute_force(m, t);
+  ASSERT_EQ(t.edges.size(), expected.size());
+  ASSERT_EQ(t.edge_face.size(), expected.size());
+  size_t e = 0;
+  for (const auto& [key, faces] : expected) {  // map order is (v0, v1) order
+    EXPECT_EQ(t.edges[e].v0, key.first);
+    EXPECT_EQ(t.edges[e].v1, key.second);
+    EXPECT_EQ(t.edge_face[e], faces.front()) << "edge " << e;
+    ++e;
+  }
+  for (uint32_t f = 0; f < m.num_faces(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      const uint32_t id = t.face_edges[3 * f + k];
+      if (t.degenerate[f]) {
+        EXPECT_EQ(id, kNoFace);
+        continue;
+      }
+      const uint32_t a = m.corner(f, k), b = m.corner(f, (k + 1) % 3);
+      EXPECT_EQ(t.edges[id].v0, std::min(a, b));
+      EXPECT_EQ(t.edges[id].v1, std::max(a, b));
+      EXPECT_EQ(t.reversed(m, f, k), a > b);
+    }
+}
+
+TEST(EdgeTable, EdgeFacesOfSomeEdgesAreAllTheirFacesInOrder) {
+  const TriangleMesh m = fin_mesh();
+  const EdgeTable t = build_edge_table(m);
+  const auto expected = brute_force(m, t);
+  std::vector<std::vector<uint32_t>> by_id;
+  for (const auto& [key, faces] : expected) by_id.push_back(faces);
+
+  std::vector<uint32_t> all(t.edges.size());
+  std::iota(all.begin(), all.end(), 0u);
+  const EdgeFaces every = edge_faces(t, all);
+  ASSERT_EQ(every.offsets.size(), all.size() + 1);
+  size_t fin = 0;
+  for (size_t e = 0; e < all.size(); ++e) {
+    std::vector<uint32_t> got(every.faces.begin() + every.offsets[e],
+                              every.faces.begin() + every.offsets[e + 1]);
+    EXPECT_EQ(got, by_id[e]) << "edge " << e;
+    fin += every.count(e) == 3;
+  }
+  EXPECT_EQ(fin, 1u);  // the fin's edge has three faces
+
+  const std::vector<uint32_t> some = {1, 7, static_cast<uint32_t>(all.size() - 1)};
+  const EdgeFaces part = edge_faces(t, some);
+  for (size_t i = 0; i < some.size(); ++i) {
+    std::vector<uint32_t> got(part.faces.begin() + part.offsets[i],
+                              part.faces.begin() + part.offsets[i + 1]);
+    EXPECT_EQ(got, by_id[some[i]]) << "edge " << some[i];
+  }
+  EXPECT_TRUE(edge_faces(t, {}).faces.empty());
+}
+
+}  // namespace
+}  // namespace isoslice
