@@ -62,7 +62,7 @@ core_s=$(sed -n 's/^.*Elapsed (wall clock) time.*: \([0-9:.]*\)$/\1/p' "$TMP/loc
 
 # A fresh server, then the same job over loopback.
 "$SERVER" --listen=127.0.0.1:0 --metrics_listen= --port_file="$TMP/ports" --workers="$WORKERS" \
-  --log_level=warn >"$TMP/server.log" 2>&1 &
+  --log_level=info >"$TMP/server.log" 2>&1 &
 SPID=$!
 PORT=""
 for _ in $(seq 1 300); do
@@ -81,6 +81,10 @@ t1=$(date +%s.%N)
 hwm_kib=$(kib "$SPID" VmHWM)
 after_kib=$(kib "$SPID" VmRSS)
 cmp -s "$TMP/local.obj" "$TMP/remote.obj" || { echo "run-memory-bench: outputs differ" >&2; exit 1; }
+# The server's job log line (written as the call ends) has the wire bytes.
+for _ in $(seq 1 50); do grep -q ' job .*bytes_out=' "$TMP/server.log" && break; sleep 0.1; done
+wire_in=$(sed -n 's/.* job .*bytes_in=\([0-9]*\).*/\1/p' "$TMP/server.log" | head -n 1)
+wire_out=$(sed -n 's/.* job .*bytes_out=\([0-9]*\).*/\1/p' "$TMP/server.log" | head -n 1)
 
 faces=$(stat faces "$TMP/remote.json")
 vertices=$(stat vertices "$TMP/remote.json")
@@ -91,12 +95,13 @@ obj_b=$(wc -c <"$TMP/remote.obj")
 
 echo "run-memory-bench: $NAME ($faces faces, $vertices vertices), f = $FIELD, c = $ISO, $WORKERS workers" >&2
 awk -v idle="$idle_kib" -v hwm="$hwm_kib" -v after="$after_kib" -v core="$core_kib" \
-    -v mesh="$mesh_b" -v out="$out_b" -v obj="$obj_b" -v job="$(echo "$t1 - $t0" | bc -l)" \
+    -v mesh="$mesh_b" -v out="$out_b" -v obj="$obj_b" -v wire_in="${wire_in:-0}" -v wire_out="${wire_out:-0}" -v job="$(echo "$t1 - $t0" | bc -l)" \
     -v core_s="$core_s" -v stats_s="$(sed -n 's/^ *"total": \([0-9.e+-]*\).*/\1/p' "$TMP/remote.json")" 'BEGIN {
   mb = 1e6; base = mesh + out
   printf "| figure | value |\n|---|---:|\n"
   printf "| mesh in memory (24 V + 12 F bytes) | %.1f MB |\n", mesh / mb
   printf "| outputs (polylines, 28 B a point; OBJ %.1f MB) | %.2f MB |\n", obj / mb, out / mb
+  printf "| on the wire: in, out | %.1f MB, %.2f MB |\n", wire_in / mb, wire_out / mb
   printf "| server idle RSS | %.1f MB |\n", idle * 1024 / mb
   printf "| server VmHWM after the job | %.1f MB |\n", hwm * 1024 / mb
   printf "| server RSS after the job | %.1f MB |\n", after * 1024 / mb
