@@ -19,8 +19,10 @@ struct AllocatorOptions {
 /// trims arenas (madvise) and unmaps large blocks after every job, and the
 /// next job faults every page in again: on virtual machines a page fault
 /// costs microseconds, and with small jobs that was a third of the server's
-/// time. The peak (VmHWM) is unchanged; the resident size stays near it
-/// between jobs. Returns false where the C library offers no such control.
+/// time. The resident size stays near its peak between jobs, and the peak
+/// of a large job rises somewhat (about 10% for a 1M-face extraction: heap
+/// blocks fragment where separate mappings would not). Returns false where
+/// the C library offers no such control.
 bool retain_freed_memory(const AllocatorOptions& opts = {});
 
 }  // namespace isoslice
