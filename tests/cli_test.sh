@@ -20,15 +20,7 @@ fi
 TMP=$(mktemp -d)
 trap 'rm -rf "$TMP"' EXIT
 
-passed=0
-failed=0
-pass() { passed=$((passed + 1)); echo "ok   $1"; }
-fail() {
-  failed=$((failed + 1))
-  echo "FAIL $1"
-  shift
-  for line in "$@"; do echo "       $line"; done
-}
+. "$(dirname "$0")/test_lib.sh"
 
 # run ARGS...: runs the CLI, leaving $rc, $TMP/stdout and $TMP/stderr.
 run() {
@@ -354,5 +346,4 @@ expect_bad_input "slice: bad --format" "format" slice --mesh "$SPHERE" --field z
   --out-dir "$TMP/sl4" --format stl
 
 echo
-echo "$passed passed, $failed failed"
-[ "$failed" -eq 0 ]
+summary

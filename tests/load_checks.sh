@@ -1,15 +1,8 @@
-# Shared by load_test.sh and replicas_test.sh (sourced): pass/fail counters
-# and checks on an isoslice-load JSON report. Needs PY (Debian's python3).
+# Shared by load_test.sh and replicas_test.sh (sourced): the shell tests'
+# helpers (test_lib.sh) and checks on an isoslice-load JSON report. Needs PY
+# (Debian's python3).
 
-passed=0
-failed=0
-pass() { passed=$((passed + 1)); echo "ok   $1"; }
-fail() {
-  failed=$((failed + 1))
-  echo "FAIL $1"
-  shift
-  for line in "$@"; do echo "       $line"; done
-}
+. "$(dirname "${BASH_SOURCE[0]}")/test_lib.sh"
 
 # check NAME JSON PYTHON_EXPRESSIONS...: each expression, with d the parsed
 # JSON and l its first level, must be true.

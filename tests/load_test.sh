@@ -50,20 +50,12 @@ start_server() {
   local pid=$!
   SERVER_PIDS="$SERVER_PIDS $pid"
   PID=$pid
-  for _ in $(seq 1 150); do
-    if [ -s "$TMP/$name.ports" ] && grep -q '^grpc=' "$TMP/$name.ports"; then
-      PORT=$(sed -n 's/^grpc=//p' "$TMP/$name.ports")
-      return 0
-    fi
-    if ! kill -0 "$pid" 2>/dev/null; then
-      echo "load_test: server $name exited:" >&2
-      cat "$TMP/$name.log" >&2
-      exit 1
-    fi
-    sleep 0.2
-  done
-  echo "load_test: server $name wrote no port file" >&2
-  exit 1
+  if ! wait_for_ports "$pid" "$TMP/$name.ports"; then
+    echo "load_test: server $name did not start:" >&2
+    cat "$TMP/$name.log" >&2
+    exit 1
+  fi
+  PORT=$(port_in "$TMP/$name.ports" grpc)
 }
 
 
@@ -171,5 +163,4 @@ else
   fail "a job the server refuses fails the probe with exit 2" "exit $rc" "$(cat "$TMP/probe.err")"
 fi
 
-echo "load_test: $passed passed, $failed failed"
-[ "$failed" -eq 0 ]
+summary load_test

@@ -55,13 +55,10 @@ PYEOF
 "$BIN/isoslice-server" --listen=127.0.0.1:0 --metrics_listen= --port_file="$WORK/ports" \
   >"$WORK/server.log" 2>&1 &
 SERVER_PID=$!
-for _ in $(seq 1 200); do
-  [ -s "$WORK/ports" ] && grep -q '^grpc=' "$WORK/ports" && break
-  kill -0 "$SERVER_PID" 2>/dev/null || { cat "$WORK/server.log"; exit 1; }
-  sleep 0.1
-done
-PORT=$(sed -n 's/^grpc=//p' "$WORK/ports")
-[ -n "$PORT" ] || { echo "server did not report its port"; cat "$WORK/server.log"; exit 1; }
+. "$SRC/tests/test_lib.sh"
+wait_for_ports "$SERVER_PID" "$WORK/ports" 200 ||
+  { echo "server did not report its port"; cat "$WORK/server.log"; exit 1; }
+PORT=$(port_in "$WORK/ports" grpc)
 
 "$PY" "$SRC/tests/python_client/extract_client.py" "$WORK" "127.0.0.1:$PORT" \
   "$WORK/sphere.off" "$WORK/local.obj"

@@ -33,15 +33,7 @@ cleanup() {
 }
 trap cleanup EXIT
 
-passed=0
-failed=0
-pass() { passed=$((passed + 1)); echo "ok   $1"; }
-fail() {
-  failed=$((failed + 1))
-  echo "FAIL $1"
-  shift
-  for line in "$@"; do echo "       $line"; done
-}
+. "$(dirname "$0")/test_lib.sh"
 
 # run ARGS...: runs the CLI, leaving $rc, $TMP/stdout and $TMP/stderr.
 run() {
@@ -106,19 +98,14 @@ start_server() {
     >"$TMP/$name.log" 2>&1 &
   local pid=$!
   SERVER_PIDS+=("$pid")
-  for _ in $(seq 1 100); do
-    if [ -s "$ports" ] && grep -q '^metrics=' "$ports"; then break; fi
-    if ! kill -0 "$pid" 2>/dev/null; then break; fi
-    sleep 0.1
-  done
-  if ! grep -q '^grpc=' "$ports" 2>/dev/null; then
+  if ! wait_for_ports "$pid" "$ports" 100; then
     echo "remote_cli_test: server $name did not start:" >&2
     cat "$TMP/$name.log" >&2
     exit 1
   fi
   printf -v "${name}_PID" '%s' "$pid"
-  printf -v "${name}_PORT" '%s' "$(sed -n 's/^grpc=//p' "$ports")"
-  printf -v "${name}_METRICS" '%s' "$(sed -n 's/^metrics=//p' "$ports")"
+  printf -v "${name}_PORT" '%s' "$(port_in "$ports" grpc)"
+  printf -v "${name}_METRICS" '%s' "$(port_in "$ports" metrics)"
 }
 
 # stop_server NAME: SIGTERM, then the server must exit 0 within 30 s.
@@ -501,5 +488,4 @@ stop_server r2
 stop_server main
 
 echo
-echo "$passed passed, $failed failed"
-[ "$failed" -eq 0 ]
+summary

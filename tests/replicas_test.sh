@@ -55,21 +55,13 @@ start_server() {
   "$SERVER" --listen="$listen" --metrics_listen=127.0.0.1:0 --port_file="$ports" --workers=1 \
     --max_concurrent_jobs=8 --log_level=warn >>"$TMP/$name.log" 2>&1 &
   PID[$name]=$!
-  for _ in $(seq 1 300); do
-    if [ -s "$ports" ] && grep -q '^metrics=' "$ports"; then
-      GRPC[$name]=$(sed -n 's/^grpc=//p' "$ports")
-      METRICS[$name]=$(sed -n 's/^metrics=//p' "$ports")
-      return 0
-    fi
-    if ! kill -0 "${PID[$name]}" 2>/dev/null; then
-      echo "replicas_test: server $name exited:" >&2
-      cat "$TMP/$name.log" >&2
-      exit 1
-    fi
-    sleep 0.1
-  done
-  echo "replicas_test: server $name wrote no port file in 30 s" >&2
-  exit 1
+  if ! wait_for_ports "${PID[$name]}" "$ports"; then
+    echo "replicas_test: server $name did not start:" >&2
+    cat "$TMP/$name.log" >&2
+    exit 1
+  fi
+  GRPC[$name]=$(port_in "$ports" grpc)
+  METRICS[$name]=$(port_in "$ports" metrics)
 }
 
 # ok_jobs NAME: the server's isoslice_jobs_total{code="OK"} (0 if absent).
@@ -184,5 +176,4 @@ else
   fair "the restarted replica has its fair share again" "$a0" "$b0" "$c0"
 fi
 
-echo "replicas_test: $passed passed, $failed failed"
-[ "$failed" -eq 0 ]
+summary replicas_test
