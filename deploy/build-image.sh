@@ -8,13 +8,8 @@
 # Environment: IMAGE (default localhost/isoslice:latest), BASE_IMAGE (default
 # localhost/bookworm-base; debian:bookworm-slim where a registry is reachable).
 set -eu
-ROOT=$(CDPATH='' cd -- "$(dirname -- "$0")/.." && pwd)
-cd "$ROOT"
-CONTAINERS_CONF=${CONTAINERS_CONF:-"$ROOT/deploy/containers.conf"}
-export CONTAINERS_CONF
-IMAGE=${IMAGE:-localhost/isoslice:latest}
-BASE_IMAGE=${BASE_IMAGE:-localhost/bookworm-base}
-export BASE_IMAGE
+SCRIPT=build-image
+. "$(dirname -- "$0")/container-lib.sh"
 
 sh deploy/container-base.sh
 

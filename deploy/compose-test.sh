@@ -11,11 +11,8 @@
 set -eu
 
 T0=$(date +%s)
-ROOT=$(CDPATH='' cd -- "$(dirname -- "$0")/.." && pwd)
-cd "$ROOT"
-CONTAINERS_CONF=${CONTAINERS_CONF:-"$ROOT/deploy/containers.conf"}
-export CONTAINERS_CONF
-IMAGE=${IMAGE:-localhost/isoslice:latest}
+SCRIPT=compose-test
+. "$(dirname -- "$0")/container-lib.sh"
 PROJECT=isoslice-compose-test
 export ISOSLICE_IMAGE="$IMAGE"
 export ISOSLICE_GRPC_PORT="${GRPC_PORT:-35051}"
@@ -46,9 +43,6 @@ cleanup() {
 }
 trap cleanup EXIT
 trap 'exit 130' INT TERM
-step() { printf '\n== %s\n' "$*"; }
-fail() { echo "compose-test: FAIL: $*" >&2; exit 1; }
-now() { date +%s; }
 
 step "Image and meshes"
 sh deploy/container-base.sh

@@ -25,14 +25,8 @@
 set -eu
 
 T0=$(date +%s)
-ROOT=$(CDPATH='' cd -- "$(dirname -- "$0")/.." && pwd)
-cd "$ROOT"
-
-CONTAINERS_CONF=${CONTAINERS_CONF:-"$ROOT/deploy/containers.conf"}
-export CONTAINERS_CONF
-IMAGE=${IMAGE:-localhost/isoslice:latest}
-BASE_IMAGE=${BASE_IMAGE:-localhost/bookworm-base}
-export BASE_IMAGE
+SCRIPT=container-test
+. "$(dirname -- "$0")/container-lib.sh"
 BUILD_DIR=${BUILD_DIR:-build}
 ISOSLICE=${ISOSLICE:-"$BUILD_DIR/bin/isoslice"}
 GRPC_PORT=${GRPC_PORT:-15051}
@@ -60,16 +54,6 @@ cleanup() {
 trap cleanup EXIT
 trap 'exit 130' INT TERM
 
-# podman without systemd (as here) logs errors about the timers it would use
-# to run HEALTHCHECKs periodically; they are harmless and filtered out.
-pm() {
-  if podman "$@" 2>"$WORK/podman.err"; then pm_rc=0; else pm_rc=$?; fi
-  grep -v 'unable to get systemd connection' "$WORK/podman.err" >&2 || true
-  return "$pm_rc"
-}
-step() { printf '\n== %s\n' "$*"; }
-fail() { echo "container-test: FAIL: $*" >&2; exit 1; }
-now() { date +%s; }
 
 scrape() {  # prints the metrics text, fails if the endpoint does not answer
   if command -v curl >/dev/null 2>&1; then
