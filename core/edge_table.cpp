@@ -1,6 +1,10 @@
 #include "core/edge_table.h"
 
 #include <algorithm>
+#include <bit>
+#include <string>
+
+#include "core/errors.h"
 
 namespace isoslice {
 
@@ -21,16 +25,22 @@ bool is_degenerate(const TriangleMesh& mesh, size_t f) {
 EdgeTable build_edge_table(const TriangleMesh& mesh) {
   EdgeTable t;
   const size_t nf = mesh.num_faces(), nv = mesh.num_vertices();
+  if (nf > (size_t{kNoFace} - 1) / 3)
+    throw InvalidInput("mesh: " + std::to_string(nf) + " faces; at most " +
+                       std::to_string((size_t{kNoFace} - 1) / 3) + " are supported");
+  const size_t n3 = 3 * nf;
   t.degenerate.assign(nf, 0);
   t.vertex_face.assign(nv, kNoFace);
 
   // Bucket every face edge by its smaller vertex (CSR), then sort and dedupe
-  // each bucket by its larger vertex.
-  std::vector<uint32_t> bucket_start(nv + 1, 0);
+  // each bucket by its larger vertex. Degenerate faces' edges go in a last
+  // bucket of their own, so the buckets hold every face edge exactly once.
+  std::vector<uint32_t> bucket_start(nv + 2, 0);
   for (size_t f = 0; f < nf; ++f) {
     if (is_degenerate(mesh, f)) {
       t.degenerate[f] = 1;
       ++t.num_degenerate;
+      bucket_start[nv + 1] += 3;
       continue;
     }
     for (int k = 0; k < 3; ++k) {
@@ -39,28 +49,28 @@ EdgeTable build_edge_table(const TriangleMesh& mesh) {
       if (t.vertex_face[a] == kNoFace) t.vertex_face[a] = static_cast<uint32_t>(f);
     }
   }
-  for (size_t v = 0; v < nv; ++v) bucket_start[v + 1] += bucket_start[v];
+  for (size_t v = 0; v <= nv; ++v) bucket_start[v + 1] += bucket_start[v];
   // Entries are face edges, 3 * face + k; the larger vertex is read back
-  // from the mesh when needed, which halves the buckets. bucket_start[v]
-  // serves as bucket v's fill cursor and is shifted back afterwards.
-  std::vector<uint32_t> entries(bucket_start[nv]);
-  for (size_t f = 0; f < nf; ++f) {
-    if (t.degenerate[f]) continue;
+  // from the mesh when needed. bucket_start[v] serves as bucket v's fill
+  // cursor and is shifted back afterwards.
+  std::vector<uint32_t> entries(n3);
+  for (size_t f = 0; f < nf; ++f)
     for (int k = 0; k < 3; ++k) {
-      uint32_t a = mesh.corner(f, k), b = mesh.corner(f, (k + 1) % 3);
-      entries[bucket_start[std::min(a, b)]++] = static_cast<uint32_t>(3 * f + k);
+      const uint32_t a = mesh.corner(f, k), b = mesh.corner(f, (k + 1) % 3);
+      const size_t bucket = t.degenerate[f] ? nv : std::min(a, b);
+      entries[bucket_start[bucket]++] = static_cast<uint32_t>(3 * f + k);
     }
-  }
-  for (size_t v = nv; v > 0; --v) bucket_start[v] = bucket_start[v - 1];
+  for (size_t v = nv + 1; v > 0; --v) bucket_start[v] = bucket_start[v - 1];
   bucket_start[0] = 0;
   auto other = [&](uint32_t h) {
     const size_t f = h / 3;
     const int k = static_cast<int>(h % 3);
     return std::max(mesh.corner(f, k), mesh.corner(f, (k + 1) % 3));
   };
-  // Sort every bucket by (larger vertex, face edge) and count the unique
-  // edges first, so the edge list is allocated once at its size (growth by
-  // doubling would hold up to twice it).
+  // Sort every bucket by (larger vertex, face edge); the first entry of each
+  // run of equal larger vertices starts an edge and holds its smallest face.
+  // Edges are counted first, so edge_corner is allocated once at its size.
+  std::vector<uint64_t> starts((n3 + 63) / 64, 0);  // bit i: entry i starts an edge
   size_t unique = 0;
   std::vector<uint64_t> keys;
   for (size_t v = 0; v < nv; ++v) {
@@ -71,26 +81,49 @@ EdgeTable build_edge_table(const TriangleMesh& mesh) {
     std::sort(keys.begin(), keys.end());
     for (size_t i = 0; i < keys.size(); ++i) {
       entries[begin + i] = static_cast<uint32_t>(keys[i]);
-      unique += i == 0 || (keys[i] >> 32) != (keys[i - 1] >> 32);
-    }
-  }
-  t.edges.reserve(unique);
-  t.edge_face.reserve(unique);
-  t.face_edges.assign(3 * nf, kNoFace);
-  for (size_t v = 0; v < nv; ++v) {
-    uint32_t last = kNoFace;
-    for (uint32_t i = bucket_start[v]; i < bucket_start[v + 1]; ++i) {
-      const uint32_t h = entries[i], w = other(h);
-      if (i == bucket_start[v] || w != last) {
-        // The bucket's first entry of an edge has its smallest face.
-        t.edges.push_back({static_cast<uint32_t>(v), w});
-        t.edge_face.push_back(h / 3);
-        last = w;
+      if (i == 0 || (keys[i] >> 32) != (keys[i - 1] >> 32)) {
+        starts[(begin + i) / 64] |= uint64_t{1} << ((begin + i) % 64);
+        ++unique;
       }
-      t.face_edges[h] = static_cast<uint32_t>(t.edges.size() - 1);
     }
   }
+  t.edge_corner.reserve(unique);
+  for (size_t i = 0; i < bucket_start[nv]; ++i)
+    if (starts[i / 64] >> (i % 64) & 1) t.edge_corner.push_back(entries[i]);
+  // Edge id of entry i: the starts at or before it, less one.
+  std::vector<uint32_t> starts_before(starts.size(), 0);
+  for (size_t w = 1; w < starts.size(); ++w)
+    starts_before[w] = starts_before[w - 1] + static_cast<uint32_t>(std::popcount(starts[w - 1]));
+  const size_t first_degenerate = bucket_start[nv];
+  auto edge_of_entry = [&](size_t i) -> uint32_t {
+    if (i >= first_degenerate) return kNoFace;
+    const uint64_t upto = starts[i / 64] & (~uint64_t{0} >> (63 - i % 64));
+    return starts_before[i / 64] + static_cast<uint32_t>(std::popcount(upto)) - 1;
+  };
+  // entries is a permutation of the face edges: turn it in place into
+  // face_edges (face edge -> edge id) by following its cycles, instead of
+  // holding a second array of 3 F ids.
+  std::vector<uint64_t> done((n3 + 63) / 64, 0);
+  for (size_t i = 0; i < n3; ++i) {
+    if (done[i / 64] >> (i % 64) & 1) continue;
+    done[i / 64] |= uint64_t{1} << (i % 64);
+    uint32_t id = edge_of_entry(i), h = entries[i];
+    while (h != i) {  // id belongs at face edge h; entry h moves on
+      const uint32_t next_h = entries[h], next_id = edge_of_entry(h);
+      done[h / 64] |= uint64_t{1} << (h % 64);
+      entries[h] = id;
+      id = next_id, h = next_h;
+    }
+    entries[i] = id;
+  }
+  t.face_edges = std::move(entries);
   return t;
+}
+
+std::vector<Edge> EdgeTable::edge_list(const TriangleMesh& mesh) const {
+  std::vector<Edge> out(num_edges());
+  for (size_t e = 0; e < out.size(); ++e) out[e] = edge(mesh, e);
+  return out;
 }
 
 EdgeFaces edge_faces(const EdgeTable& table, std::span<const uint32_t> edges) {
@@ -98,7 +131,7 @@ EdgeFaces edge_faces(const EdgeTable& table, std::span<const uint32_t> edges) {
   out.offsets.assign(edges.size() + 1, 0);
   if (edges.empty()) return out;
   // A byte per edge rules most face edges out before the binary search.
-  std::vector<uint8_t> wanted(table.edges.size(), 0);
+  std::vector<uint8_t> wanted(table.num_edges(), 0);
   for (uint32_t e : edges) wanted[e] = 1;
   auto slot = [&](uint32_t e) {
     return static_cast<size_t>(std::lower_bound(edges.begin(), edges.end(), e) - edges.begin());

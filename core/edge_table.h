@@ -13,17 +13,31 @@
 namespace isoslice {
 
 struct EdgeTable {
-  std::vector<Edge> edges;             ///< Unique edges, v0 < v1, sorted by (v0, v1).
   std::vector<uint32_t> face_edges;    ///< 3 * F: edge of face f's local edge k, which runs
                                        ///< from corner k to corner (k+1)%3; kNoFace for
                                        ///< skipped (degenerate) faces.
-  std::vector<uint32_t> edge_face;     ///< E: smallest face of the edge. All faces of a few
-                                       ///< edges: edge_faces().
+  std::vector<uint32_t> edge_corner;   ///< E: 3 * f + k for the smallest face f of the edge
+                                       ///< and its local edge k. Edge ids are sorted by
+                                       ///< (v0, v1); the vertices are read from the mesh
+                                       ///< (a stored list would cost 8 bytes an edge).
   std::vector<uint32_t> vertex_face;   ///< V: smallest non-degenerate face using the
                                        ///< vertex, kNoFace if none.
   std::vector<uint8_t> degenerate;     ///< F: 1 if the face is skipped (zero area or
                                        ///< repeated corner).
   size_t num_degenerate = 0;
+
+  size_t num_edges() const { return edge_corner.size(); }
+  /// Smallest face of edge e. All faces of a few edges: edge_faces().
+  uint32_t edge_face(size_t e) const { return edge_corner[e] / 3; }
+  /// Edge e's vertices, v0 < v1.
+  Edge edge(const TriangleMesh& mesh, size_t e) const {
+    const uint32_t h = edge_corner[e], f = h / 3;
+    const int k = static_cast<int>(h % 3);
+    const uint32_t a = mesh.corner(f, k), b = mesh.corner(f, (k + 1) % 3);
+    return a < b ? Edge{a, b} : Edge{b, a};
+  }
+  /// The whole edge list (8 bytes an edge), for results that keep it.
+  std::vector<Edge> edge_list(const TriangleMesh& mesh) const;
 
   /// True if face f's local edge k runs from the edge's v1 to its v0.
   bool reversed(const TriangleMesh& mesh, size_t f, int k) const {
@@ -31,9 +45,11 @@ struct EdgeTable {
   }
 };
 
-/// Builds the edge table in O(F) (plus small per-vertex sorts). A face is
-/// degenerate if two corners coincide by index or its area is zero relative
-/// to its longest edge; such faces get no edges and are counted.
+/// Builds the edge table in O(F) (plus small per-vertex sorts), with about
+/// 4 bytes a face edge of scratch besides the table. A face is degenerate if
+/// two corners coincide by index or its area is zero relative to its longest
+/// edge; such faces get no edges and are counted. Throws InvalidInput if the
+/// mesh has more than 2^32 / 3 - 1 faces (face edges are 32-bit ids).
 EdgeTable build_edge_table(const TriangleMesh& mesh);
 
 /// The faces of some edges, CSR over the edges asked for: the faces of the

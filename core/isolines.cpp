@@ -141,9 +141,10 @@ struct Extraction {
   }
   double sample_t(uint32_t e, int j) const { return sample_param[sample_offset[e] + j]; }
   // The face passed as context for points on edge e (its first face).
-  uint32_t edge_face(uint32_t e) const { return et.edge_face[e]; }
+  uint32_t edge_face(uint32_t e) const { return et.edge_face(e); }
+  Edge edge(size_t e) const { return et.edge(mesh, e); }
   Vec3 edge_point(uint32_t e, double t) const {
-    const Edge& ed = et.edges[e];
+    const Edge ed = edge(e);
     return lerp(mesh.vertex(ed.v0), mesh.vertex(ed.v1), t);
   }
 
@@ -336,7 +337,7 @@ double hermite_turning_point(double fa, double fb, double da, double db, double&
 // lies within their range, so they carry no crossing.
 void sample_field(Extraction& ex, std::span<const double> isovalues,
                   std::vector<uint8_t>& edge_nan, size_t& nan_points) {
-  const size_t ne = ex.et.edges.size();
+  const size_t ne = ex.et.num_edges();
   const int n = ex.per_edge;
   const double ztol = ex.opts.zero_tolerance;
   const bool look_for_dips = ex.opts.method == IsolineMethod::power && ex.opts.find_hidden_components;
@@ -400,7 +401,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
           std::span<double> vals(buf.vals.data(), m);
           size_t used = 0;
           for (size_t ed = b; ed < e; ++ed) {
-            const Edge& edg = ex.et.edges[ed];
+            const Edge edg = ex.edge(ed);
             const Vec3 a = ex.mesh.vertex(edg.v0), c1 = ex.mesh.vertex(edg.v1);
             const uint32_t face = ex.edge_face(ed);
             for (int j = 0; j < n; ++j) {
@@ -439,7 +440,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
             if (!ex.edge_ok(ed)) {  // outside the shard: never active
               continue;
             }
-            const Edge& edg = ex.et.edges[ed];
+            const Edge edg = ex.edge(ed);
             const Vec3 dir = ex.mesh.vertex(edg.v1) - ex.mesh.vertex(edg.v0);
             const double h = 1.0 / (n + 1);
             double l = std::min(ex.value[edg.v0], ex.value[edg.v1]);
@@ -475,7 +476,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
         p);
   } else {
     for (size_t ed = 0; ed < ne; ++ed) {
-      const Edge& edg = ex.et.edges[ed];
+      const Edge edg = ex.edge(ed);
       if (!ex.edge_ok(ed)) continue;
       const double l = std::min(ex.value[edg.v0], ex.value[edg.v1]);
       const double u = std::max(ex.value[edg.v0], ex.value[edg.v1]);
@@ -484,7 +485,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
     }
   }
   for (size_t ed = 0; ed < ne; ++ed) {
-    const Edge& edg = ex.et.edges[ed];
+    const Edge edg = ex.edge(ed);
     edge_nan[ed] |= !std::isfinite(ex.value[edg.v0]) || !std::isfinite(ex.value[edg.v1]);
   }
   nan_points = nan_count.load();
@@ -554,7 +555,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
 // isovalue separates it from both neighbours. Two rounds catch a second dip
 // inside the first. Returns the number of samples added.
 size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isovalues) {
-  const size_t ne = ex.et.edges.size();
+  const size_t ne = ex.et.num_edges();
   size_t added_total = 0;
   for (int round = 0; round < 2; ++round) {
     struct Candidate {
@@ -570,7 +571,7 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
       const int n = ex.edge_sample_count(e);
       if (n == 0 && ex.per_edge > 0) continue;  // inactive: no isovalue in its range
       if (!ex.edge_ok(e)) continue;
-      const Edge& ed = ex.et.edges[e];
+      const Edge ed = ex.edge(e);
       const Vec3 dir = ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0);
       auto id_at = [&](int k) { return k == 0 ? ed.v0 : (k == n + 1 ? ed.v1 : ex.edge_sample(e, k - 1)); };
       auto t_at = [&](int k) { return k == 0 ? 0.0 : (k == n + 1 ? 1.0 : ex.sample_t(e, k - 1)); };
@@ -636,7 +637,7 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
           cd.done = true;
           continue;
         }
-        const Edge& ed = ex.et.edges[cd.edge];
+        const Edge ed = ex.edge(cd.edge);
         double d = dot(g1[q], ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0));
         if (!std::isfinite(d)) continue;
         if ((d < 0) == (cd.da < 0)) cd.ta = cd.t, cd.fa = v1[q], cd.da = d;
@@ -709,7 +710,7 @@ struct Bracket {
 IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>& edge_nan) {
   IsoCrossings out;
   const double ztol = ex.opts.zero_tolerance;
-  const size_t ne = ex.et.edges.size();
+  const size_t ne = ex.et.num_edges();
   out.vertex_crossing.assign(ex.nv, kNone);
   for (size_t v = 0; v < ex.nv; ++v) {
     if (ex.et.vertex_face[v] == kNone) continue;
@@ -730,7 +731,7 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
     // An edge left without samples has no isovalue in its range, so no sign
     // change (vertices at c are crossings of their own, above).
     if (ex.per_edge > 0 && ex.edge_sample_count(static_cast<uint32_t>(e)) == 0) continue;
-    const Edge& ed = ex.et.edges[e];
+    const Edge ed = ex.edge(e);
     double last_t = 0, last_s = 0;
     int last_sign = 0;
     auto visit = [&](double t, double s) {
@@ -789,7 +790,7 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
         if ((s > 0) == (b.sa > 0)) b.ta = t[i], b.sa = s;
         else b.tb = t[i], b.sb = s;
         if (b.tb - b.ta <= 1e-15) continue;
-        const Edge& ed = ex.et.edges[b.edge];
+        const Edge ed = ex.edge(b.edge);
         double d = dot(grads[k], ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0));
         double tn = t[i] - s / d;
         double lo = std::min(b.ta, b.tb), hi = std::max(b.ta, b.tb);
@@ -1800,8 +1801,8 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
                       const std::vector<uint8_t>& edge_nan, std::vector<CurvePiece>& out) {
   const double ztol = ex.opts.zero_tolerance;
   std::vector<uint32_t> at_c;
-  for (uint32_t e = 0; e < ex.et.edges.size(); ++e) {
-    const Edge& ed = ex.et.edges[e];
+  for (uint32_t e = 0; e < ex.et.num_edges(); ++e) {
+    const Edge ed = ex.edge(e);
     if (edge_nan[e] || cr.vertex_crossing[ed.v0] == kNone || cr.vertex_crossing[ed.v1] == kNone)
       continue;
     if (!ex.face_in_range(ex.edge_face(e))) continue;  // another shard's edge
@@ -1958,12 +1959,12 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   ex.et = build_edge_table(mesh);
   st.faces = mesh.num_faces();
   st.vertices = ex.nv;
-  st.edges = ex.et.edges.size();
+  st.edges = ex.et.num_edges();
   st.degenerate_faces = ex.et.num_degenerate;
   ex.face_begin = std::min(opts.face_begin, mesh.num_faces());
   ex.face_end = std::min(opts.face_end, mesh.num_faces());
   if (ex.face_begin > 0 || ex.face_end < mesh.num_faces()) {
-    ex.edge_in_range.assign(ex.et.edges.size(), 0);
+    ex.edge_in_range.assign(ex.et.num_edges(), 0);
     for (size_t f = ex.face_begin; f < ex.face_end; ++f)
       for (int k = 0; k < 3; ++k) ex.edge_in_range[ex.et.face_edges[3 * f + k]] = 1;
   }
@@ -2183,10 +2184,8 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
                  result.polylines);
     st.seconds.chaining += seconds_since(t0);
   }
-  // The result keeps the edges; the extraction's other arrays go before the
-  // error statistics, which come at the end and would add to their peak.
-  result.edges = std::move(ex.et.edges);
-  ex.et = EdgeTable();
+  // The extraction's arrays go before the result's edge list is written
+  // and before the error statistics, which would add to their peak.
   std::vector<double>().swap(ex.value);
   std::vector<Vec3>().swap(ex.grad);
   std::vector<uint32_t>().swap(ex.sample_offset);
@@ -2195,6 +2194,8 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   std::vector<uint8_t>().swap(edge_nan);
   std::vector<uint8_t>().swap(face_nan);
   std::vector<double>().swap(plm_interior);
+  result.edges = ex.et.edge_list(mesh);
+  ex.et = EdgeTable();
   st.crossings = result.crossings.size();
   st.polylines = result.polylines.size();
   for (const Polyline& pl : result.polylines) {

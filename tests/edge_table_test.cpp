@@ -43,13 +43,18 @@ TEST(EdgeTable, EdgesAreTheUniqueSortedFaceEdgesEachWithItsSmallestFace) {
   const EdgeTable t = build_edge_table(m);
   EXPECT_EQ(t.num_degenerate, 2u);
   const auto expected = brute_force(m, t);
-  ASSERT_EQ(t.edges.size(), expected.size());
-  ASSERT_EQ(t.edge_face.size(), expected.size());
+  ASSERT_EQ(t.num_edges(), expected.size());
+  const std::vector<Edge> list = t.edge_list(m);
+  ASSERT_EQ(list.size(), expected.size());
   size_t e = 0;
   for (const auto& [key, faces] : expected) {  // map order is (v0, v1) order
-    EXPECT_EQ(t.edges[e].v0, key.first);
-    EXPECT_EQ(t.edges[e].v1, key.second);
-    EXPECT_EQ(t.edge_face[e], faces.front()) << "edge " << e;
+    EXPECT_EQ(t.edge(m, e).v0, key.first);
+    EXPECT_EQ(t.edge(m, e).v1, key.second);
+    EXPECT_EQ(list[e].v0, key.first);
+    EXPECT_EQ(list[e].v1, key.second);
+    EXPECT_EQ(t.edge_face(e), faces.front()) << "edge " << e;
+    // edge_corner names a face edge of the edge's smallest face.
+    EXPECT_EQ(t.face_edges[t.edge_corner[e]], e);
     ++e;
   }
   for (uint32_t f = 0; f < m.num_faces(); ++f)
@@ -60,8 +65,8 @@ TEST(EdgeTable, EdgesAreTheUniqueSortedFaceEdgesEachWithItsSmallestFace) {
         continue;
       }
       const uint32_t a = m.corner(f, k), b = m.corner(f, (k + 1) % 3);
-      EXPECT_EQ(t.edges[id].v0, std::min(a, b));
-      EXPECT_EQ(t.edges[id].v1, std::max(a, b));
+      EXPECT_EQ(t.edge(m, id).v0, std::min(a, b));
+      EXPECT_EQ(t.edge(m, id).v1, std::max(a, b));
       EXPECT_EQ(t.reversed(m, f, k), a > b);
     }
 }
@@ -73,7 +78,7 @@ TEST(EdgeTable, EdgeFacesOfSomeEdgesAreAllTheirFacesInOrder) {
   std::vector<std::vector<uint32_t>> by_id;
   for (const auto& [key, faces] : expected) by_id.push_back(faces);
 
-  std::vector<uint32_t> all(t.edges.size());
+  std::vector<uint32_t> all(t.num_edges());
   std::iota(all.begin(), all.end(), 0u);
   const EdgeFaces every = edge_faces(t, all);
   ASSERT_EQ(every.offsets.size(), all.size() + 1);

@@ -62,9 +62,9 @@ Queries make_queries(const TriangleMesh& mesh, int interior_per_face, uint32_t s
       q.faces.push_back(et.vertex_face[v]);
       q.kind.push_back(0);
     }
-  for (uint32_t e = 0; e < et.edges.size(); ++e) {
-    q.points.push_back(lerp(mesh.vertex(et.edges[e].v0), mesh.vertex(et.edges[e].v1), 0.37));
-    q.faces.push_back(et.edge_face[e]);
+  for (uint32_t e = 0; e < et.num_edges(); ++e) {
+    q.points.push_back(lerp(mesh.vertex(et.edge(mesh, e).v0), mesh.vertex(et.edge(mesh, e).v1), 0.37));
+    q.faces.push_back(et.edge_face(e));
     q.kind.push_back(1);
   }
   std::mt19937 rng(seed);

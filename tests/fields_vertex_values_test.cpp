@@ -166,16 +166,16 @@ TEST(VertexValues, CubicIsContinuousAcrossEveryEdge) {
                    [](Vec3) { return Vec3{}; }};
   VertexValuesField field(m, sample_values(m, a), {}, with(Interp::cubic));
   const EdgeTable et = build_edge_table(m);
-  std::vector<uint32_t> all(et.edges.size());
+  std::vector<uint32_t> all(et.num_edges());
   std::iota(all.begin(), all.end(), 0u);
   const EdgeFaces ef = edge_faces(et, all);
   size_t checked = 0;
   double worst = 0;
-  for (size_t e = 0; e < et.edges.size(); ++e) {
+  for (size_t e = 0; e < et.num_edges(); ++e) {
     if (ef.count(e) != 2) continue;
     const uint32_t f0 = ef.faces[ef.offsets[e]];
     const uint32_t f1 = ef.faces[ef.offsets[e] + 1];
-    const Vec3 a0 = m.vertex(et.edges[e].v0), a1 = m.vertex(et.edges[e].v1);
+    const Vec3 a0 = m.vertex(et.edge(m, e).v0), a1 = m.vertex(et.edge(m, e).v1);
     for (double t : {0.0, 0.13, 0.5, 0.77, 1.0}) {
       const Vec3 p = lerp(a0, a1, t);
       const double v0 = eval1(field, p, f0), v1 = eval1(field, p, f1);
@@ -183,7 +183,7 @@ TEST(VertexValues, CubicIsContinuousAcrossEveryEdge) {
       ++checked;
     }
   }
-  EXPECT_EQ(checked, 5 * et.edges.size());
+  EXPECT_EQ(checked, 5 * et.num_edges());
   EXPECT_LT(worst, 1e-14);
 }
 
