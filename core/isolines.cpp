@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
+#include <bit>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <numeric>
 
 #include "core/edge_table.h"
@@ -99,6 +101,18 @@ int sign_of(double s, double zero_tol) {
   return 0;
 }
 
+// A gradient kept in single precision. Finite values beyond float's range
+// saturate, so a steep but finite gradient (near a cusp) stays finite.
+struct Vec3f {
+  float x = 0, y = 0, z = 0;
+};
+float to_float(double d) {
+  constexpr double kMax = std::numeric_limits<float>::max();
+  return static_cast<float>(std::isfinite(d) ? std::clamp(d, -kMax, kMax) : d);
+}
+Vec3f to_vec3f(Vec3 v) { return {to_float(v.x), to_float(v.y), to_float(v.z)}; }
+Vec3 to_vec3(Vec3f v) { return {v.x, v.y, v.z}; }
+
 // Everything one extraction shares across its phases and isovalues.
 struct Extraction {
   const TriangleMesh& mesh;
@@ -109,13 +123,23 @@ struct Extraction {
   std::atomic<size_t> evaluations{0};
   double distance_target = 0;  // refinement stops within this distance (model units)
 
-  // Samples: vertex v is sample v; interior sample k of the edge table is
-  // sample nv + k. Edge e's interior samples are [sample_offset[e],
-  // sample_offset[e+1]) in increasing t along the edge from v0.
+  // Samples. Sample id v < nv is vertex v. The Steiner samples of active
+  // edges (those of faces whose range holds an isovalue; no other edge is
+  // looked at again) follow: per_edge each, in edge order, t = (j + 1) /
+  // (per_edge + 1). Samples the hidden-crossing search adds come last, and
+  // their edges list all their samples in t order (extra_*). Gradients are
+  // kept in single precision: they only set site weights and slopes, never
+  // a point's position, and that saves 12 bytes a sample.
   size_t nv = 0;
   int per_edge = 0;
-  std::vector<double> value;
-  std::vector<Vec3> grad;
+  std::vector<double> vertex_value, steiner_value, added_value;
+  std::vector<Vec3f> vertex_grad, steiner_grad, added_grad;
+  std::vector<uint64_t> active_bits;    // bit e: edge e is active
+  std::vector<uint32_t> active_before;  // active edges before each word of active_bits
+  std::vector<uint32_t> extra_edges;    // edges with added samples, increasing
+  std::vector<uint32_t> extra_offset;   // CSR over extra_edges into extra_ids, extra_t
+  std::vector<uint32_t> extra_ids;
+  std::vector<double> extra_t;
 
   Extraction(const TriangleMesh& m, const Field& f, const IsolineOptions& o)
       : mesh(m), field(f), opts(o) {}
@@ -127,19 +151,50 @@ struct Extraction {
   bool face_in_range(size_t f) const { return f >= face_begin && f < face_end; }
   bool edge_ok(size_t e) const { return edge_in_range.empty() || edge_in_range[e]; }
 
-  // Interior samples per edge, CSR: edge e owns [sample_offset[e],
-  // sample_offset[e+1]) of sample_param (t along the edge, increasing).
-  // Uniform at first; the hidden-crossing search adds samples.
-  std::vector<uint32_t> sample_offset;
-  std::vector<double> sample_param;
-
+  double value(uint32_t id) const {
+    if (id < nv) return vertex_value[id];
+    id -= static_cast<uint32_t>(nv);
+    return id < steiner_value.size() ? steiner_value[id] : added_value[id - steiner_value.size()];
+  }
+  Vec3 grad(uint32_t id) const {
+    if (id < nv) return to_vec3(vertex_grad[id]);
+    id -= static_cast<uint32_t>(nv);
+    return to_vec3(id < steiner_grad.size() ? steiner_grad[id] : added_grad[id - steiner_grad.size()]);
+  }
+  bool edge_active(size_t e) const { return active_bits[e / 64] >> (e % 64) & 1; }
+  // Active edges before edge e.
+  uint32_t active_rank(size_t e) const {
+    const uint64_t below = e % 64 ? active_bits[e / 64] << (64 - e % 64) : 0;
+    return active_before[e / 64] + static_cast<uint32_t>(std::popcount(below));
+  }
+  // Index into extra_edges, or -1.
+  int extra_index(uint32_t e) const {
+    if (extra_edges.empty()) return -1;
+    auto it = std::lower_bound(extra_edges.begin(), extra_edges.end(), e);
+    return it != extra_edges.end() && *it == e ? static_cast<int>(it - extra_edges.begin()) : -1;
+  }
   int edge_sample_count(uint32_t e) const {
-    return static_cast<int>(sample_offset[e + 1] - sample_offset[e]);
+    const int x = extra_index(e);
+    if (x >= 0) return static_cast<int>(extra_offset[x + 1] - extra_offset[x]);
+    return edge_active(e) ? per_edge : 0;
   }
   uint32_t edge_sample(uint32_t e, int j) const {
-    return static_cast<uint32_t>(nv + sample_offset[e] + j);
+    const int x = extra_index(e);
+    if (x >= 0) return extra_ids[extra_offset[x] + j];
+    return static_cast<uint32_t>(nv + size_t{active_rank(e)} * per_edge + j);
   }
-  double sample_t(uint32_t e, int j) const { return sample_param[sample_offset[e] + j]; }
+  double sample_t(uint32_t e, int j) const {
+    const int x = extra_index(e);
+    return x >= 0 ? extra_t[extra_offset[x] + j] : uniform_t(j);
+  }
+  double uniform_t(int j) const { return double(j + 1) / double(per_edge + 1); }
+  void release_samples() {
+    for (auto* v : {&vertex_value, &steiner_value, &added_value}) std::vector<double>().swap(*v);
+    for (auto* g : {&vertex_grad, &steiner_grad, &added_grad}) std::vector<Vec3f>().swap(*g);
+    for (auto* u : {&active_before, &extra_edges, &extra_offset, &extra_ids}) std::vector<uint32_t>().swap(*u);
+    std::vector<uint64_t>().swap(active_bits);
+    std::vector<double>().swap(extra_t);
+  }
   // The face passed as context for points on edge e (its first face).
   uint32_t edge_face(uint32_t e) const { return et.edge_face(e); }
   Edge edge(size_t e) const { return et.edge(mesh, e); }
@@ -348,24 +403,27 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
     return it != sorted.end() && *it <= hi + ztol;
   };
 
-  ex.value.resize(ex.nv);
-  ex.grad.resize(ex.nv);
+  ex.vertex_value.resize(ex.nv);
+  ex.vertex_grad.resize(ex.nv);
   std::atomic<size_t> nan_count{0};
   ParallelOptions p = ex.par;
   p.grain = kEvalBatch;
   parallel_for(
       ex.nv,
       [&](size_t b, size_t e) {
-        std::vector<Vec3> pts(e - b);
+        std::vector<Vec3> pts(e - b), grads(e - b);
         std::vector<uint32_t> faces(e - b);
         for (size_t v = b; v < e; ++v) {
           pts[v - b] = ex.mesh.vertex(v);
           faces[v - b] = ex.et.vertex_face[v];
         }
-        std::span<double> vals = std::span<double>(ex.value).subspan(b, e - b);
-        ex.field.evaluate(pts, faces, vals, std::span<Vec3>(ex.grad).subspan(b, e - b));
+        std::span<double> vals = std::span<double>(ex.vertex_value).subspan(b, e - b);
+        ex.field.evaluate(pts, faces, vals, grads);
         size_t bad = 0;
-        for (size_t v = b; v < e; ++v) bad += ex.et.vertex_face[v] != kNone && !std::isfinite(ex.value[v]);
+        for (size_t v = b; v < e; ++v) {
+          ex.vertex_grad[v] = to_vec3f(grads[v - b]);
+          bad += ex.et.vertex_face[v] != kNone && !std::isfinite(ex.vertex_value[v]);
+        }
         nan_count += bad;
       },
       p);
@@ -443,14 +501,14 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
             const Edge edg = ex.edge(ed);
             const Vec3 dir = ex.mesh.vertex(edg.v1) - ex.mesh.vertex(edg.v0);
             const double h = 1.0 / (n + 1);
-            double l = std::min(ex.value[edg.v0], ex.value[edg.v1]);
-            double u = std::max(ex.value[edg.v0], ex.value[edg.v1]);
+            double l = std::min(ex.value(edg.v0), ex.value(edg.v1));
+            double u = std::max(ex.value(edg.v0), ex.value(edg.v1));
             bool nan_edge = !std::isfinite(l) || !std::isfinite(u);
-            double fa = ex.value[edg.v0], da = dot(ex.grad[edg.v0], dir) * h;
+            double fa = ex.value(edg.v0), da = dot(ex.grad(edg.v0), dir) * h;
             for (int j = 0; j <= n; ++j) {
               const size_t id = (ed - b) * n + j;
-              double fb = j < n ? vals[id] : ex.value[edg.v1];
-              double db = (j < n ? dot(grads[id], dir) : dot(ex.grad[edg.v1], dir)) * h;
+              double fb = j < n ? vals[id] : ex.value(edg.v1);
+              double db = (j < n ? dot(grads[id], dir) : dot(ex.grad(edg.v1), dir)) * h;
               if (j < n && !std::isfinite(fb)) {
                 ++bad;
                 nan_edge = true;
@@ -478,15 +536,15 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
     for (size_t ed = 0; ed < ne; ++ed) {
       const Edge edg = ex.edge(ed);
       if (!ex.edge_ok(ed)) continue;
-      const double l = std::min(ex.value[edg.v0], ex.value[edg.v1]);
-      const double u = std::max(ex.value[edg.v0], ex.value[edg.v1]);
+      const double l = std::min(ex.value(edg.v0), ex.value(edg.v1));
+      const double u = std::max(ex.value(edg.v0), ex.value(edg.v1));
       edge_nan[ed] = !std::isfinite(l) || !std::isfinite(u);
       hit[ed] = contains_isovalue(l, u);
     }
   }
   for (size_t ed = 0; ed < ne; ++ed) {
     const Edge edg = ex.edge(ed);
-    edge_nan[ed] |= !std::isfinite(ex.value[edg.v0]) || !std::isfinite(ex.value[edg.v1]);
+    edge_nan[ed] |= !std::isfinite(ex.value(edg.v0)) || !std::isfinite(ex.value(edg.v1));
   }
   nan_points = nan_count.load();
   // A shard samples only its own edges.
@@ -497,9 +555,11 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
 
   // Active edges: those of faces whose range holds an isovalue. PLM keeps
   // every edge, since its interior grid can hold loops the edges miss.
-  std::vector<uint8_t> active(ne, 0);
+  ex.active_bits.assign((ne + 63) / 64, 0);
+  auto activate = [&](size_t e) { ex.active_bits[e / 64] |= uint64_t{1} << (e % 64); };
   if (ex.opts.method == IsolineMethod::plm) {
-    for (size_t e = 0; e < ne; ++e) active[e] = ex.edge_ok(e);
+    for (size_t e = 0; e < ne; ++e)
+      if (ex.edge_ok(e)) activate(e);
   } else {
     for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
       if (ex.et.degenerate[f]) continue;
@@ -509,43 +569,41 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
         any |= edge_nan[e] || hit[e];
       }
       if (any)
-        for (int k = 0; k < 3; ++k) active[ex.et.face_edges[3 * f + k]] = 1;
+        for (int k = 0; k < 3; ++k) activate(ex.et.face_edges[3 * f + k]);
     }
   }
   std::vector<uint8_t>().swap(hit);
+  ex.active_before.assign(ex.active_bits.size() + 1, 0);
+  for (size_t w = 0; w < ex.active_bits.size(); ++w)
+    ex.active_before[w + 1] = ex.active_before[w] + static_cast<uint32_t>(std::popcount(ex.active_bits[w]));
 
-  // Pass 2.
-  ex.sample_offset.assign(ne + 1, 0);
-  for (size_t e = 0; e < ne; ++e) ex.sample_offset[e + 1] = ex.sample_offset[e] + (active[e] ? n : 0);
-  std::vector<uint8_t>().swap(active);  // before the sample arrays grow: that is the phase's peak
-  ex.sample_param.resize(ex.sample_offset[ne]);
-  for (size_t e = 0; e < ne; ++e)
-    for (int j = 0; j < ex.edge_sample_count(static_cast<uint32_t>(e)); ++j)
-      ex.sample_param[ex.sample_offset[e] + j] = double(j + 1) / double(n + 1);
-  const size_t total = ex.nv + ex.sample_param.size();
-  ex.value.resize(total);
-  ex.grad.resize(total);
+  // Pass 2: the active edges' samples again, kept.
+  const size_t kept = size_t{ex.active_before.back()} * n;
+  ex.steiner_value.resize(kept);
+  ex.steiner_grad.resize(kept);
   parallel_for(
       ne,
       [&](size_t b, size_t e) {
-        const size_t first = ex.nv + ex.sample_offset[b], last = ex.nv + ex.sample_offset[e];
+        const size_t first = size_t{ex.active_rank(b)} * n;
+        const size_t last = (e < ne ? size_t{ex.active_rank(e)} : size_t{ex.active_before.back()}) * n;
         if (first == last) return;
-        std::vector<Vec3> pts(last - first);
+        std::vector<Vec3> pts(last - first), grads(last - first);
         std::vector<uint32_t> faces(last - first);
+        size_t id = 0;
         for (size_t ed = b; ed < e; ++ed) {
-          const uint32_t edge = static_cast<uint32_t>(ed);
-          uint32_t face = ex.edge_face(ed);
-          for (int j = 0; j < ex.edge_sample_count(edge); ++j) {
-            size_t id = ex.edge_sample(edge, j) - first;
-            pts[id] = ex.edge_point(edge, ex.sample_t(edge, j));
+          if (!ex.edge_active(ed)) continue;
+          const uint32_t edge = static_cast<uint32_t>(ed), face = ex.edge_face(edge);
+          for (int j = 0; j < n; ++j, ++id) {
+            pts[id] = ex.edge_point(edge, ex.uniform_t(j));
             faces[id] = face;
           }
         }
-        ex.field.evaluate(pts, faces, std::span<double>(ex.value).subspan(first, last - first),
-                          std::span<Vec3>(ex.grad).subspan(first, last - first));
+        ex.field.evaluate(pts, faces, std::span<double>(ex.steiner_value).subspan(first, last - first),
+                          grads);
+        for (size_t i = 0; i < grads.size(); ++i) ex.steiner_grad[first + i] = to_vec3f(grads[i]);
       },
       p);
-  if (ex.opts.method != IsolineMethod::plm) ex.evaluations += total - ex.nv;
+  if (ex.opts.method != IsolineMethod::plm) ex.evaluations += kept;
 }
 
 // Finds isoline crossings that the uniform samples step over: where f along
@@ -577,8 +635,8 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
       auto t_at = [&](int k) { return k == 0 ? 0.0 : (k == n + 1 ? 1.0 : ex.sample_t(e, k - 1)); };
       for (int k = 0; k <= n; ++k) {
         uint32_t ia = id_at(k), ib = id_at(k + 1);
-        double fa = ex.value[ia], fb = ex.value[ib];
-        double da = dot(ex.grad[ia], dir), db = dot(ex.grad[ib], dir);
+        double fa = ex.value(ia), fb = ex.value(ib);
+        double da = dot(ex.grad(ia), dir), db = dot(ex.grad(ib), dir);
         if (!(std::isfinite(fa) && std::isfinite(fb) && std::isfinite(da) && std::isfinite(db)))
           continue;
         if (!(da * db < 0)) continue;
@@ -646,54 +704,44 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
       }
       active.swap(next);
     }
-    // Keep the samples that lie across an isovalue, then rebuild the CSR.
-    std::vector<uint32_t> count(ne, 0);
-    std::vector<uint8_t> keep(cands.size(), 0);
-    size_t added = 0;
-    for (size_t i = 0; i < cands.size(); ++i) {
-      keep[i] = cands[i].done;
-      count[cands[i].edge] += keep[i];
-      added += keep[i];
-    }
-    if (added == 0) break;
-    added_total += added;
-    std::vector<uint32_t> new_offset(ne + 1, 0);
-    for (size_t e = 0; e < ne; ++e)
-      new_offset[e + 1] = new_offset[e] + (ex.sample_offset[e + 1] - ex.sample_offset[e]) + count[e];
-    std::vector<double> new_param(new_offset[ne]);
-    std::vector<double> new_value(ex.nv + new_offset[ne]);
-    std::vector<Vec3> new_grad(new_value.size());
-    std::copy_n(ex.value.begin(), ex.nv, new_value.begin());
-    std::copy_n(ex.grad.begin(), ex.nv, new_grad.begin());
+    // Keep the samples that lie across an isovalue. They are stored after
+    // all others, and their edges get their sample lists in t order.
+    std::vector<uint32_t> edges_with_added;
+    for (const Candidate& cd : cands)
+      if (cd.done && (edges_with_added.empty() || edges_with_added.back() != cd.edge))
+        edges_with_added.push_back(cd.edge);
+    if (edges_with_added.empty()) break;
+    std::vector<uint32_t> new_edges;
+    std::set_union(ex.extra_edges.begin(), ex.extra_edges.end(), edges_with_added.begin(),
+                   edges_with_added.end(), std::back_inserter(new_edges));
+    std::vector<uint32_t> new_offset{0}, new_ids;
+    std::vector<double> new_t;
     size_t ci = 0;
-    for (uint32_t e = 0; e < ne; ++e) {
-      uint32_t out = new_offset[e];
-      const int n = ex.edge_sample_count(e);
+    for (uint32_t e : new_edges) {
+      while (ci < cands.size() && cands[ci].edge < e) ++ci;
       // Candidates are in (edge, after) order; merge them in.
       auto emit_candidates_after = [&](int after) {
-        while (ci < cands.size() && cands[ci].edge == e && cands[ci].after == after) {
-          if (keep[ci]) {
-            new_param[out] = cands[ci].t;
-            new_value[ex.nv + out] = vals[ci];
-            new_grad[ex.nv + out] = grads[ci];
-            ++out;
-          }
-          ++ci;
+        for (; ci < cands.size() && cands[ci].edge == e && cands[ci].after == after; ++ci) {
+          if (!cands[ci].done) continue;
+          new_ids.push_back(static_cast<uint32_t>(ex.nv + ex.steiner_value.size() + ex.added_value.size()));
+          new_t.push_back(cands[ci].t);
+          ex.added_value.push_back(vals[ci]);
+          ex.added_grad.push_back(to_vec3f(grads[ci]));
+          ++added_total;
         }
       };
       emit_candidates_after(-1);
-      for (int j = 0; j < n; ++j) {
-        new_param[out] = ex.sample_t(e, j);
-        new_value[ex.nv + out] = ex.value[ex.edge_sample(e, j)];
-        new_grad[ex.nv + out] = ex.grad[ex.edge_sample(e, j)];
-        ++out;
+      for (int j = 0; j < ex.edge_sample_count(e); ++j) {
+        new_ids.push_back(ex.edge_sample(e, j));
+        new_t.push_back(ex.sample_t(e, j));
         emit_candidates_after(j);
       }
+      new_offset.push_back(static_cast<uint32_t>(new_ids.size()));
     }
-    ex.sample_offset.swap(new_offset);
-    ex.sample_param.swap(new_param);
-    ex.value.swap(new_value);
-    ex.grad.swap(new_grad);
+    ex.extra_edges.swap(new_edges);
+    ex.extra_offset.swap(new_offset);
+    ex.extra_ids.swap(new_ids);
+    ex.extra_t.swap(new_t);
   }
   return added_total;
 }
@@ -714,7 +762,7 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
   out.vertex_crossing.assign(ex.nv, kNone);
   for (size_t v = 0; v < ex.nv; ++v) {
     if (ex.et.vertex_face[v] == kNone) continue;
-    double s = ex.value[v] - c;
+    double s = ex.value(v) - c;
     if (std::isfinite(s) && sign_of(s, ztol) == 0) {
       out.vertex_crossing[v] = static_cast<uint32_t>(out.crossings.size());
       Crossing cr;
@@ -742,11 +790,11 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
       }
       last_t = t, last_s = s, last_sign = sg;
     };
-    visit(0.0, ex.value[ed.v0] - c);
+    visit(0.0, ex.value(ed.v0) - c);
     const uint32_t edge = static_cast<uint32_t>(e);
     for (int j = 0; j < ex.edge_sample_count(edge); ++j)
-      visit(ex.sample_t(edge, j), ex.value[ex.edge_sample(edge, j)] - c);
-    visit(1.0, ex.value[ed.v1] - c);
+      visit(ex.sample_t(edge, j), ex.value(ex.edge_sample(edge, j)) - c);
+    visit(1.0, ex.value(ed.v1) - c);
   }
 
   const size_t nb = brackets.size();
@@ -845,7 +893,7 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
     BoundaryItem corner;
     corner.pos = ex.mesh.vertex(v);
     corner.sample = v;
-    corner.sign = sign_of(ex.value[v] - c, ztol);
+    corner.sign = sign_of(ex.value(v) - c, ztol);
     if (corner.sign == 0) corner.crossing = cr.vertex_crossing[v];
     w.items.push_back(corner);
     uint32_t e = ex.et.face_edges[3 * f + k];
@@ -873,7 +921,7 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
         it.t = face_t(ex.sample_t(e, jj));
         it.sample = ex.edge_sample(e, jj);
         it.pos = ex.edge_point(e, ex.sample_t(e, jj));
-        it.sign = sign_of(ex.value[it.sample] - c, ztol);
+        it.sign = sign_of(ex.value(it.sample) - c, ztol);
       } else {
         it.crossing = crossing_at(ci++);
         it.pos = cr.crossings[it.crossing].position;
@@ -947,7 +995,7 @@ void site_radii(const Extraction& ex, const FaceFrame& fr, FaceWork& w, double c
     const BoundaryItem& it = w.items[w.site_item[i]];
     auto& sd = side[it.sign > 0 ? 0 : 1];
     sd.x.push_back(pos2[i].x), sd.y.push_back(pos2[i].y);
-    sd.s.push_back(std::abs(ex.value[it.sample] - c));
+    sd.s.push_back(std::abs(ex.value(it.sample) - c));
   }
   radius.resize(m);
   size_t next[2] = {0, 0};
@@ -975,7 +1023,7 @@ void site_radii(const Extraction& ex, const FaceFrame& fr, FaceWork& w, double c
         break;
       }
     d_opp = std::sqrt(d_opp);
-    double gt = norm(fr.tangential(ex.grad[it.sample]));
+    double gt = norm(fr.tangential(ex.grad(it.sample)));
     double r = s / gt;
     if (!std::isfinite(r) || !(gt > 0)) {
       // Vanishing gradient: secant estimate toward the nearest opposite site.
@@ -1339,7 +1387,7 @@ void plm_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c, 
   boundary.reserve(3 * k);
   for (uint32_t i = 0; i < w.items.size(); ++i) {
     if (w.items[i].sample == kNone) continue;
-    boundary.push_back(ex.value[w.items[i].sample] - c);
+    boundary.push_back(ex.value(w.items[i].sample) - c);
     node_gap.push_back(w.item_gap[i]);
   }
   std::vector<double> interior(interior_values.begin(), interior_values.end());
@@ -1808,7 +1856,7 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
     if (!ex.face_in_range(ex.edge_face(e))) continue;  // another shard's edge
     bool all_zero = true;
     for (int j = 0; j < ex.edge_sample_count(e) && all_zero; ++j)
-      all_zero = sign_of(ex.value[ex.edge_sample(e, j)] - c, ztol) == 0;
+      all_zero = sign_of(ex.value(ex.edge_sample(e, j)) - c, ztol) == 0;
     if (all_zero) at_c.push_back(e);
   }
   // Only these edges need all their faces.
@@ -1825,11 +1873,11 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
       while (ex.et.face_edges[3 * f + k] != e) ++k;
       // Side sign: the opposite corner, else the samples of the next edges.
       uint32_t opp = ex.mesh.corner(f, (k + 2) % 3);
-      int side = sign_of(ex.value[opp] - c, ztol);
+      int side = sign_of(ex.value(opp) - c, ztol);
       for (int kk = 1; kk <= 2 && side == 0; ++kk) {
         uint32_t e2 = ex.et.face_edges[3 * f + (k + kk) % 3];
         for (int j = 0; j < ex.edge_sample_count(e2) && side == 0; ++j)
-          side = sign_of(ex.value[ex.edge_sample(e2, j)] - c, ztol);
+          side = sign_of(ex.value(ex.edge_sample(e2, j)) - c, ztol);
       }
       if (side > 0) ++seen_pos;
       if (side < 0) ++seen_neg;
@@ -2030,11 +2078,11 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
             if (ex.et.degenerate[f] || face_nan[f] || !ex.face_in_range(f)) continue;
             bool pos = false, neg = false;
             for (int k = 0; k < 3; ++k) {
-              int sg = sign_of(ex.value[mesh.corner(f, k)] - c, ztol);
+              int sg = sign_of(ex.value(mesh.corner(f, k)) - c, ztol);
               pos |= sg > 0, neg |= sg < 0;
               uint32_t ed = ex.et.face_edges[3 * f + k];
               for (int j = 0; j < ex.edge_sample_count(ed); ++j) {
-                sg = sign_of(ex.value[ex.edge_sample(ed, j)] - c, ztol);
+                sg = sign_of(ex.value(ex.edge_sample(ed, j)) - c, ztol);
                 pos |= sg > 0, neg |= sg < 0;
               }
             }
@@ -2056,8 +2104,8 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
               double gap = INFINITY, slope2 = 0, edge2 = 0;
               for (int k = 0; k < 3; ++k) {
                 uint32_t v = mesh.corner(f, k);
-                gap = std::min(gap, std::abs(ex.value[v] - c));
-                slope2 = std::max(slope2, norm2(ex.grad[v]));
+                gap = std::min(gap, std::abs(ex.value(v) - c));
+                slope2 = std::max(slope2, norm2(ex.grad(v)));
                 edge2 = std::max(edge2, norm2(mesh.vertex(mesh.corner(f, (k + 1) % 3)) - mesh.vertex(v)));
               }
               if (gap > opts.hidden_search_reach * std::sqrt(edge2) * std::sqrt(slope2)) continue;
@@ -2103,7 +2151,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
             for (int k = 0; k < 3; ++k) corner[k] = mesh.vertex(mesh.corner(f, k));
             int boundary_sign = 0;
             for (int k = 0; k < 3 && boundary_sign == 0; ++k)
-              boundary_sign = sign_of(ex.value[mesh.corner(f, k)] - c, ztol);
+              boundary_sign = sign_of(ex.value(mesh.corner(f, k)) - c, ztol);
             if (boundary_sign == 0) continue;
             bool undecided = false;
             search_hidden_loop(ex, f, c, boundary_sign, corner[0], corner[1], corner[2],
@@ -2186,10 +2234,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   }
   // The extraction's arrays go before the result's edge list is written
   // and before the error statistics, which would add to their peak.
-  std::vector<double>().swap(ex.value);
-  std::vector<Vec3>().swap(ex.grad);
-  std::vector<uint32_t>().swap(ex.sample_offset);
-  std::vector<double>().swap(ex.sample_param);
+  ex.release_samples();
   std::vector<uint8_t>().swap(ex.edge_in_range);
   std::vector<uint8_t>().swap(edge_nan);
   std::vector<uint8_t>().swap(face_nan);
