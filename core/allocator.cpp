@@ -19,4 +19,13 @@ bool retain_freed_memory(const AllocatorOptions& opts) {
 #endif
 }
 
+bool release_freed_memory() {
+#if defined(__GLIBC__)
+  malloc_trim(0);
+  return true;
+#else
+  return false;
+#endif
+}
+
 }  // namespace isoslice

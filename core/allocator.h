@@ -25,4 +25,12 @@ struct AllocatorOptions {
 /// the C library offers no such control.
 bool retain_freed_memory(const AllocatorOptions& opts = {});
 
+/// Hands memory freed so far back to the kernel, in every arena (glibc
+/// malloc_trim). Memory a thread freed stays in that thread's arena, where
+/// other threads cannot reuse it: a large job calls this between receiving
+/// its input (on the RPC threads) and computing (on the pool), so that the
+/// receive buffers do not add to its peak. Returns false where the C
+/// library offers no such control.
+bool release_freed_memory();
+
 }  // namespace isoslice

@@ -126,25 +126,32 @@ std::vector<Edge> EdgeTable::edge_list(const TriangleMesh& mesh) const {
   return out;
 }
 
-EdgeFaces edge_faces(const EdgeTable& table, std::span<const uint32_t> edges) {
+EdgeFaces edge_faces(std::span<const uint32_t> face_edges, std::span<const uint32_t> face_ids,
+                     std::span<const uint32_t> edges) {
   EdgeFaces out;
   out.offsets.assign(edges.size() + 1, 0);
   if (edges.empty()) return out;
   // A byte per edge rules most face edges out before the binary search.
-  std::vector<uint8_t> wanted(table.num_edges(), 0);
+  std::vector<uint8_t> wanted(size_t{edges.back()} + 1, 0);
   for (uint32_t e : edges) wanted[e] = 1;
+  auto is_wanted = [&](uint32_t e) { return e < wanted.size() && wanted[e]; };
   auto slot = [&](uint32_t e) {
     return static_cast<size_t>(std::lower_bound(edges.begin(), edges.end(), e) - edges.begin());
   };
-  const std::vector<uint32_t>& fe = table.face_edges;
-  for (uint32_t e : fe)
-    if (e != kNoFace && wanted[e]) ++out.offsets[slot(e) + 1];
+  for (uint32_t e : face_edges)
+    if (is_wanted(e)) ++out.offsets[slot(e) + 1];
   for (size_t i = 0; i < edges.size(); ++i) out.offsets[i + 1] += out.offsets[i];
   out.faces.resize(out.offsets.back());
   std::vector<uint32_t> pos(out.offsets.begin(), out.offsets.end() - 1);
-  for (size_t i = 0; i < fe.size(); ++i)
-    if (fe[i] != kNoFace && wanted[fe[i]]) out.faces[pos[slot(fe[i])]++] = static_cast<uint32_t>(i / 3);
+  for (size_t i = 0; i < face_edges.size(); ++i)
+    if (is_wanted(face_edges[i]))
+      out.faces[pos[slot(face_edges[i])]++] =
+          face_ids.empty() ? static_cast<uint32_t>(i / 3) : face_ids[i / 3];
   return out;
+}
+
+EdgeFaces edge_faces(const EdgeTable& table, std::span<const uint32_t> edges) {
+  return edge_faces(table.face_edges, {}, edges);
 }
 
 }  // namespace isoslice

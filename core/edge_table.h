@@ -66,4 +66,9 @@ struct EdgeFaces {
 /// cost 12 bytes an edge for the whole extraction.
 EdgeFaces edge_faces(const EdgeTable& table, std::span<const uint32_t> edges);
 
+/// The same over some faces only: face_ids[i]'s edges are face_edges[3 i ..
+/// 3 i + 2] (face_ids increasing; empty: face i, as in EdgeTable).
+EdgeFaces edge_faces(std::span<const uint32_t> face_edges, std::span<const uint32_t> face_ids,
+                     std::span<const uint32_t> edges);
+
 }  // namespace isoslice

@@ -151,6 +151,21 @@ struct Extraction {
   bool face_in_range(size_t f) const { return f >= face_begin && f < face_end; }
   bool edge_ok(size_t e) const { return edge_in_range.empty() || edge_in_range[e]; }
 
+  // Face edges. After sampling only faces with an active edge keep theirs
+  // (other faces have no samples or crossings on their edges): a bit per
+  // face, and three edge ids per such face, instead of 3 F ids.
+  std::vector<uint64_t> face_bits, vertex_bits;  // faces with an active edge; vertices in use
+  std::vector<uint32_t> face_before;             // such faces before each word of face_bits
+  std::vector<uint32_t> active_faces;            // those faces, increasing
+  std::vector<uint32_t> active_face_edges;       // 3 per active face
+  uint32_t face_edge(size_t f, int k) const {
+    if (!et.face_edges.empty()) return et.face_edges[3 * f + k];
+    if (!(face_bits[f / 64] >> (f % 64) & 1)) return kNone;
+    const uint64_t below = f % 64 ? face_bits[f / 64] << (64 - f % 64) : 0;
+    return active_face_edges[3 * (face_before[f / 64] + std::popcount(below)) + k];
+  }
+  bool vertex_used(size_t v) const { return vertex_bits[v / 64] >> (v % 64) & 1; }
+
   double value(uint32_t id) const {
     if (id < nv) return vertex_value[id];
     id -= static_cast<uint32_t>(nv);
@@ -174,6 +189,7 @@ struct Extraction {
     return it != extra_edges.end() && *it == e ? static_cast<int>(it - extra_edges.begin()) : -1;
   }
   int edge_sample_count(uint32_t e) const {
+    if (e == kNone) return 0;  // a face edge without samples (see face_edge)
     const int x = extra_index(e);
     if (x >= 0) return static_cast<int>(extra_offset[x + 1] - extra_offset[x]);
     return edge_active(e) ? per_edge : 0;
@@ -192,7 +208,8 @@ struct Extraction {
     for (auto* v : {&vertex_value, &steiner_value, &added_value}) std::vector<double>().swap(*v);
     for (auto* g : {&vertex_grad, &steiner_grad, &added_grad}) std::vector<Vec3f>().swap(*g);
     for (auto* u : {&active_before, &extra_edges, &extra_offset, &extra_ids}) std::vector<uint32_t>().swap(*u);
-    std::vector<uint64_t>().swap(active_bits);
+    for (auto* u : {&face_before, &active_faces, &active_face_edges}) std::vector<uint32_t>().swap(*u);
+    for (auto* b : {&active_bits, &face_bits, &vertex_bits}) std::vector<uint64_t>().swap(*b);
     std::vector<double>().swap(extra_t);
   }
   // The face passed as context for points on edge e (its first face).
@@ -341,11 +358,16 @@ struct Event {
 
 // Per-isovalue crossing tables.
 struct IsoCrossings {
-  std::vector<uint32_t> vertex_crossing;       // V: crossing id or kNone
+  std::vector<uint32_t> vertices_at_c;         // increasing; the i-th is crossing i
   std::vector<uint32_t> edge_crossing_edge;    // edge of each edge crossing, increasing
   std::vector<uint32_t> edge_crossing_ids;     // crossing ids, increasing t per edge
   std::vector<Crossing> crossings;             // local to this isovalue
 
+  // Crossing id of vertex v, or kNone if v is not at c.
+  uint32_t vertex_crossing(uint32_t v) const {
+    auto it = std::lower_bound(vertices_at_c.begin(), vertices_at_c.end(), v);
+    return it != vertices_at_c.end() && *it == v ? static_cast<uint32_t>(it - vertices_at_c.begin()) : kNone;
+  }
   // Edge e's crossings are edge_crossing_ids[first, last). Crossed edges are
   // few, so a search beats a table over every edge.
   std::pair<uint32_t, uint32_t> edge_crossings(uint32_t e) const {
@@ -390,6 +412,34 @@ double hermite_turning_point(double fa, double fb, double da, double db, double&
 // its edges contains an isovalue; pass 2 evaluates and stores the samples of
 // the edges of active faces. Inactive edges keep no samples: no isovalue
 // lies within their range, so they carry no crossing.
+// Once the active edges are known: keeps the edges of faces with an active edge only, and a
+// bit per vertex in use instead of vertex_face. PLM samples every edge, so
+// it keeps the whole table.
+void drop_unsampled_face_edges(Extraction& ex) {
+  const size_t nf = ex.mesh.num_faces();
+  ex.vertex_bits.assign((ex.nv + 63) / 64, 0);
+  for (size_t v = 0; v < ex.nv; ++v)
+    if (ex.et.vertex_face[v] != kNone) ex.vertex_bits[v / 64] |= uint64_t{1} << (v % 64);
+  std::vector<uint32_t>().swap(ex.et.vertex_face);
+  if (ex.opts.method == IsolineMethod::plm) return;
+  ex.face_bits.assign((nf + 63) / 64, 0);
+  for (size_t f = 0; f < nf; ++f) {
+    if (ex.et.degenerate[f]) continue;
+    bool any = false;
+    for (int k = 0; k < 3; ++k) any |= ex.edge_active(ex.et.face_edges[3 * f + k]);
+    if (!any) continue;
+    ex.face_bits[f / 64] |= uint64_t{1} << (f % 64);
+    ex.active_faces.push_back(static_cast<uint32_t>(f));
+  }
+  ex.face_before.assign(ex.face_bits.size() + 1, 0);
+  for (size_t w = 0; w < ex.face_bits.size(); ++w)
+    ex.face_before[w + 1] = ex.face_before[w] + static_cast<uint32_t>(std::popcount(ex.face_bits[w]));
+  ex.active_face_edges.reserve(3 * ex.active_faces.size());
+  for (uint32_t f : ex.active_faces)
+    for (int k = 0; k < 3; ++k) ex.active_face_edges.push_back(ex.et.face_edges[3 * size_t{f} + k]);
+  std::vector<uint32_t>().swap(ex.et.face_edges);
+}
+
 void sample_field(Extraction& ex, std::span<const double> isovalues,
                   std::vector<uint8_t>& edge_nan, size_t& nan_points) {
   const size_t ne = ex.et.num_edges();
@@ -577,6 +627,8 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
   for (size_t w = 0; w < ex.active_bits.size(); ++w)
     ex.active_before[w + 1] = ex.active_before[w] + static_cast<uint32_t>(std::popcount(ex.active_bits[w]));
 
+  drop_unsampled_face_edges(ex);  // before the samples are kept: that is the phase's peak
+
   // Pass 2: the active edges' samples again, kept.
   const size_t kept = size_t{ex.active_before.back()} * n;
   ex.steiner_value.resize(kept);
@@ -759,12 +811,12 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
   IsoCrossings out;
   const double ztol = ex.opts.zero_tolerance;
   const size_t ne = ex.et.num_edges();
-  out.vertex_crossing.assign(ex.nv, kNone);
+
   for (size_t v = 0; v < ex.nv; ++v) {
-    if (ex.et.vertex_face[v] == kNone) continue;
+    if (!ex.vertex_used(v)) continue;
     double s = ex.value(v) - c;
     if (std::isfinite(s) && sign_of(s, ztol) == 0) {
-      out.vertex_crossing[v] = static_cast<uint32_t>(out.crossings.size());
+      out.vertices_at_c.push_back(static_cast<uint32_t>(v));
       Crossing cr;
       cr.position = ex.mesh.vertex(v);
       cr.edge = kNone;
@@ -894,9 +946,9 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
     corner.pos = ex.mesh.vertex(v);
     corner.sample = v;
     corner.sign = sign_of(ex.value(v) - c, ztol);
-    if (corner.sign == 0) corner.crossing = cr.vertex_crossing[v];
+    if (corner.sign == 0) corner.crossing = cr.vertex_crossing(v);
     w.items.push_back(corner);
-    uint32_t e = ex.et.face_edges[3 * f + k];
+    uint32_t e = ex.face_edge(f, k);
     bool rev = ex.et.reversed(ex.mesh, f, k);
     const std::pair<uint32_t, uint32_t> crossed = cr.edge_crossings(e);
     const uint32_t c0 = crossed.first, c1 = crossed.second;
@@ -1851,7 +1903,7 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
   std::vector<uint32_t> at_c;
   for (uint32_t e = 0; e < ex.et.num_edges(); ++e) {
     const Edge ed = ex.edge(e);
-    if (edge_nan[e] || cr.vertex_crossing[ed.v0] == kNone || cr.vertex_crossing[ed.v1] == kNone)
+    if (edge_nan[e] || cr.vertex_crossing(ed.v0) == kNone || cr.vertex_crossing(ed.v1) == kNone)
       continue;
     if (!ex.face_in_range(ex.edge_face(e))) continue;  // another shard's edge
     bool all_zero = true;
@@ -1860,7 +1912,9 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
     if (all_zero) at_c.push_back(e);
   }
   // Only these edges need all their faces.
-  const EdgeFaces faces_at_c = edge_faces(ex.et, at_c);
+  const EdgeFaces faces_at_c = ex.et.face_edges.empty()
+                                    ? edge_faces(ex.active_face_edges, ex.active_faces, at_c)
+                                    : edge_faces(ex.et, at_c);
   for (size_t i = 0; i < at_c.size(); ++i) {
     const uint32_t e = at_c[i];
     int seen_pos = 0, seen_neg = 0;
@@ -1870,12 +1924,12 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
     for (uint32_t q = faces_at_c.offsets[i]; q < faces_at_c.offsets[i + 1]; ++q) {
       uint32_t f = faces_at_c.faces[q];
       int k = 0;
-      while (ex.et.face_edges[3 * f + k] != e) ++k;
+      while (ex.face_edge(f, k) != e) ++k;
       // Side sign: the opposite corner, else the samples of the next edges.
       uint32_t opp = ex.mesh.corner(f, (k + 2) % 3);
       int side = sign_of(ex.value(opp) - c, ztol);
       for (int kk = 1; kk <= 2 && side == 0; ++kk) {
-        uint32_t e2 = ex.et.face_edges[3 * f + (k + kk) % 3];
+        uint32_t e2 = ex.face_edge(f, (k + kk) % 3);
         for (int j = 0; j < ex.edge_sample_count(e2) && side == 0; ++j)
           side = sign_of(ex.value(ex.edge_sample(e2, j)) - c, ztol);
       }
@@ -1893,8 +1947,8 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
     CurvePiece p;
     p.face = kNone;
     p.iso = iso;
-    p.begin = cr.vertex_crossing[from];
-    p.end = cr.vertex_crossing[to];
+    p.begin = cr.vertex_crossing(from);
+    p.end = cr.vertex_crossing(to);
     p.edge = e;
     out.push_back(std::move(p));
   }
@@ -2014,21 +2068,23 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   if (ex.face_begin > 0 || ex.face_end < mesh.num_faces()) {
     ex.edge_in_range.assign(ex.et.num_edges(), 0);
     for (size_t f = ex.face_begin; f < ex.face_end; ++f)
-      for (int k = 0; k < 3; ++k) ex.edge_in_range[ex.et.face_edges[3 * f + k]] = 1;
+      if (!ex.et.degenerate[f])
+        for (int k = 0; k < 3; ++k) ex.edge_in_range[ex.et.face_edges[3 * f + k]] = 1;
   }
   st.seconds.topology = seconds_since(t0);
   t0 = Clock::now();
   ex.report(IsolinePhase::sampling, 0, 1);
   // NaN samples disable their edges and faces.
-  std::vector<uint8_t> edge_nan, face_nan(mesh.num_faces(), 0);
+  std::vector<uint8_t> edge_nan, face_nan;  // face_nan: empty without NaN
   sample_field(ex, isovalues, edge_nan, st.nan_points);
   if (opts.method == IsolineMethod::power && opts.find_hidden_components)
     st.hidden_components += add_hidden_crossing_samples(ex, isovalues);
   if (st.nan_points) {
+    face_nan.assign(mesh.num_faces(), 0);
     for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
       if (ex.et.degenerate[f]) continue;
       for (int k = 0; k < 3; ++k)
-        if (edge_nan[ex.et.face_edges[3 * f + k]]) face_nan[f] = 1;
+        if (const uint32_t e = ex.face_edge(f, k); e != kNone && edge_nan[e]) face_nan[f] = 1;
       if (face_nan[f]) st.nan_faces.push_back(static_cast<uint32_t>(f));
     }
   }
@@ -2075,12 +2131,13 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
         mesh.num_faces(),
         [&](size_t b, size_t e) {
           for (size_t f = b; f < e; ++f) {
-            if (ex.et.degenerate[f] || face_nan[f] || !ex.face_in_range(f)) continue;
+            if (ex.et.degenerate[f] || (!face_nan.empty() && face_nan[f]) || !ex.face_in_range(f))
+              continue;
             bool pos = false, neg = false;
             for (int k = 0; k < 3; ++k) {
               int sg = sign_of(ex.value(mesh.corner(f, k)) - c, ztol);
               pos |= sg > 0, neg |= sg < 0;
-              uint32_t ed = ex.et.face_edges[3 * f + k];
+              uint32_t ed = ex.face_edge(f, k);
               for (int j = 0; j < ex.edge_sample_count(ed); ++j) {
                 sg = sign_of(ex.value(ex.edge_sample(ed, j)) - c, ztol);
                 pos |= sg > 0, neg |= sg < 0;

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "client/render.h"
+#include "core/allocator.h"
 #include "core/cut_mesh.h"
 #include "core/errors.h"
 #include "core/fields/builtins.h"
@@ -100,6 +101,9 @@ std::string field_label(const v1::FieldDescription& f) {
 }
 
 constexpr size_t kPicturePart = 1 << 20;
+// Meshes from this size on hand the memory freed while receiving them back
+// before the extraction (a trim refaults pages, which small jobs avoid).
+constexpr size_t kReleaseAfterReceiveBytes = size_t{16} << 20;
 
 // outputs.pieces: all crossings, then all pieces (isoslice.proto PieceChunk),
 // chunks of about wire::kChunkElements numbers.
@@ -231,6 +235,9 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
     mesh_ptr = std::move(mesh);
   }
   const TriangleMesh& mesh = *mesh_ptr;
+  // The receive buffers of a large mesh sit freed in the RPC threads'
+  // arenas, where the pool cannot reuse them.
+  if (wire::mesh_bytes(mesh) >= kReleaseAfterReceiveBytes) release_freed_memory();
   t_mesh = lap();
   figures.faces = mesh.num_faces();
   figures.vertices = mesh.num_vertices();
