@@ -87,14 +87,15 @@ EdgeTable build_edge_table(const TriangleMesh& mesh) {
       }
     }
   }
+  const size_t first_degenerate = bucket_start[nv];
+  std::vector<uint32_t>().swap(bucket_start);  // before edge_corner: the build's peak
   t.edge_corner.reserve(unique);
-  for (size_t i = 0; i < bucket_start[nv]; ++i)
+  for (size_t i = 0; i < first_degenerate; ++i)
     if (starts[i / 64] >> (i % 64) & 1) t.edge_corner.push_back(entries[i]);
   // Edge id of entry i: the starts at or before it, less one.
   std::vector<uint32_t> starts_before(starts.size(), 0);
   for (size_t w = 1; w < starts.size(); ++w)
     starts_before[w] = starts_before[w - 1] + static_cast<uint32_t>(std::popcount(starts[w - 1]));
-  const size_t first_degenerate = bucket_start[nv];
   auto edge_of_entry = [&](size_t i) -> uint32_t {
     if (i >= first_degenerate) return kNoFace;
     const uint64_t upto = starts[i / 64] & (~uint64_t{0} >> (63 - i % 64));

@@ -165,6 +165,11 @@ struct Extraction {
     return active_face_edges[3 * (face_before[f / 64] + std::popcount(below)) + k];
   }
   bool vertex_used(size_t v) const { return vertex_bits[v / 64] >> (v % 64) & 1; }
+  // Edges with a NaN sample or vertex, increasing (usually none).
+  std::vector<uint32_t> nan_edges;
+  bool edge_nan(uint32_t e) const {
+    return !nan_edges.empty() && std::binary_search(nan_edges.begin(), nan_edges.end(), e);
+  }
 
   double value(uint32_t id) const {
     if (id < nv) return vertex_value[id];
@@ -208,7 +213,8 @@ struct Extraction {
     for (auto* v : {&vertex_value, &steiner_value, &added_value}) std::vector<double>().swap(*v);
     for (auto* g : {&vertex_grad, &steiner_grad, &added_grad}) std::vector<Vec3f>().swap(*g);
     for (auto* u : {&active_before, &extra_edges, &extra_offset, &extra_ids}) std::vector<uint32_t>().swap(*u);
-    for (auto* u : {&face_before, &active_faces, &active_face_edges}) std::vector<uint32_t>().swap(*u);
+    for (auto* u : {&face_before, &active_faces, &active_face_edges, &nan_edges})
+      std::vector<uint32_t>().swap(*u);
     for (auto* b : {&active_bits, &face_bits, &vertex_bits}) std::vector<uint64_t>().swap(*b);
     std::vector<double>().swap(extra_t);
   }
@@ -440,8 +446,7 @@ void drop_unsampled_face_edges(Extraction& ex) {
   std::vector<uint32_t>().swap(ex.et.face_edges);
 }
 
-void sample_field(Extraction& ex, std::span<const double> isovalues,
-                  std::vector<uint8_t>& edge_nan, size_t& nan_points) {
+void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan_points) {
   const size_t ne = ex.et.num_edges();
   const int n = ex.per_edge;
   const double ztol = ex.opts.zero_tolerance;
@@ -482,8 +487,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
   // hit[e]: the range of f along edge e holds an isovalue. A face's edges
   // share corners, so their ranges overlap and the face's range holds an
   // isovalue exactly when one of its edges' does: one byte per edge suffices.
-  std::vector<uint8_t> hit(ne, 0);
-  edge_nan.assign(ne, 0);
+  std::vector<uint8_t> hit(ne, 0), edge_nan(ne, 0);
   const size_t edges_per_chunk = std::max<size_t>(1, kEvalBatch / std::max(1, n));
   std::vector<double> uniform_t(n);
   for (int j = 0; j < n; ++j) uniform_t[j] = double(j + 1) / double(n + 1);
@@ -623,6 +627,9 @@ void sample_field(Extraction& ex, std::span<const double> isovalues,
     }
   }
   std::vector<uint8_t>().swap(hit);
+  for (size_t e = 0; e < ne; ++e)
+    if (edge_nan[e]) ex.nan_edges.push_back(static_cast<uint32_t>(e));
+  std::vector<uint8_t>().swap(edge_nan);
   ex.active_before.assign(ex.active_bits.size() + 1, 0);
   for (size_t w = 0; w < ex.active_bits.size(); ++w)
     ex.active_before[w + 1] = ex.active_before[w] + static_cast<uint32_t>(std::popcount(ex.active_bits[w]));
@@ -807,7 +814,7 @@ struct Bracket {
   double ta, tb, sa, sb;  // sa, sb of opposite signs
 };
 
-IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>& edge_nan) {
+IsoCrossings find_crossings(Extraction& ex, double c) {
   IsoCrossings out;
   const double ztol = ex.opts.zero_tolerance;
   const size_t ne = ex.et.num_edges();
@@ -827,7 +834,7 @@ IsoCrossings find_crossings(Extraction& ex, double c, const std::vector<uint8_t>
   // Brackets between consecutive nonzero samples of opposite sign.
   std::vector<Bracket> brackets;
   for (size_t e = 0; e < ne; ++e) {
-    if (edge_nan[e] || !ex.edge_ok(e)) continue;
+    if (ex.edge_nan(static_cast<uint32_t>(e)) || !ex.edge_ok(e)) continue;
     // An edge left without samples has no isovalue in its range, so no sign
     // change (vertices at c are crossings of their own, above).
     if (ex.per_edge > 0 && ex.edge_sample_count(static_cast<uint32_t>(e)) == 0) continue;
@@ -1898,12 +1905,12 @@ void enforce_tolerance(Extraction& ex, std::vector<CurvePiece>& pieces,
 // Edges lying entirely at the isovalue between f > c and f < c become pieces
 // along the edge, oriented like the face on their positive side.
 void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, uint32_t iso,
-                      const std::vector<uint8_t>& edge_nan, std::vector<CurvePiece>& out) {
+                      std::vector<CurvePiece>& out) {
   const double ztol = ex.opts.zero_tolerance;
   std::vector<uint32_t> at_c;
   for (uint32_t e = 0; e < ex.et.num_edges(); ++e) {
     const Edge ed = ex.edge(e);
-    if (edge_nan[e] || cr.vertex_crossing(ed.v0) == kNone || cr.vertex_crossing(ed.v1) == kNone)
+    if (ex.edge_nan(e) || cr.vertex_crossing(ed.v0) == kNone || cr.vertex_crossing(ed.v1) == kNone)
       continue;
     if (!ex.face_in_range(ex.edge_face(e))) continue;  // another shard's edge
     bool all_zero = true;
@@ -2075,8 +2082,8 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   t0 = Clock::now();
   ex.report(IsolinePhase::sampling, 0, 1);
   // NaN samples disable their edges and faces.
-  std::vector<uint8_t> edge_nan, face_nan;  // face_nan: empty without NaN
-  sample_field(ex, isovalues, edge_nan, st.nan_points);
+  std::vector<uint8_t> face_nan;  // empty without NaN
+  sample_field(ex, isovalues, st.nan_points);
   if (opts.method == IsolineMethod::power && opts.find_hidden_components)
     st.hidden_components += add_hidden_crossing_samples(ex, isovalues);
   if (st.nan_points) {
@@ -2084,7 +2091,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
       if (ex.et.degenerate[f]) continue;
       for (int k = 0; k < 3; ++k)
-        if (const uint32_t e = ex.face_edge(f, k); e != kNone && edge_nan[e]) face_nan[f] = 1;
+        if (const uint32_t e = ex.face_edge(f, k); e != kNone && ex.edge_nan(e)) face_nan[f] = 1;
       if (face_nan[f]) st.nan_faces.push_back(static_cast<uint32_t>(f));
     }
   }
@@ -2119,7 +2126,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     const double c = isovalues[iso];
     t0 = Clock::now();
     ex.report(IsolinePhase::crossings, iso, isovalues.size());
-    IsoCrossings cr = find_crossings(ex, c, edge_nan);
+    IsoCrossings cr = find_crossings(ex, c);
     st.seconds.crossings += seconds_since(t0);
 
     // Candidate faces: both signs among the boundary samples.
@@ -2272,7 +2279,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
 
     t0 = Clock::now();
     ex.report(IsolinePhase::chaining, iso, isovalues.size());
-    zero_edge_pieces(ex, cr, c, iso, edge_nan, pieces);
+    zero_edge_pieces(ex, cr, c, iso, pieces);
     // Move to global crossing ids.
     const uint32_t base = static_cast<uint32_t>(result.crossings.size());
     for (CurvePiece& p : pieces) {
@@ -2293,7 +2300,6 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   // and before the error statistics, which would add to their peak.
   ex.release_samples();
   std::vector<uint8_t>().swap(ex.edge_in_range);
-  std::vector<uint8_t>().swap(edge_nan);
   std::vector<uint8_t>().swap(face_nan);
   std::vector<double>().swap(plm_interior);
   result.edges = ex.et.edge_list(mesh);
