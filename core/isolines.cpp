@@ -557,7 +557,8 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
             const double h = 1.0 / (n + 1);
             double l = std::min(ex.value(edg.v0), ex.value(edg.v1));
             double u = std::max(ex.value(edg.v0), ex.value(edg.v1));
-            bool nan_edge = !std::isfinite(l) || !std::isfinite(u);
+            // Both ends explicitly: min and max pass a NaN second argument over.
+            bool nan_edge = !std::isfinite(ex.value(edg.v0)) || !std::isfinite(ex.value(edg.v1));
             double fa = ex.value(edg.v0), da = dot(ex.grad(edg.v0), dir) * h;
             for (int j = 0; j <= n; ++j) {
               const size_t id = (ed - b) * n + j;
@@ -592,13 +593,9 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
       if (!ex.edge_ok(ed)) continue;
       const double l = std::min(ex.value(edg.v0), ex.value(edg.v1));
       const double u = std::max(ex.value(edg.v0), ex.value(edg.v1));
-      edge_nan[ed] = !std::isfinite(l) || !std::isfinite(u);
+      edge_nan[ed] = !std::isfinite(ex.value(edg.v0)) || !std::isfinite(ex.value(edg.v1));
       hit[ed] = contains_isovalue(l, u);
     }
-  }
-  for (size_t ed = 0; ed < ne; ++ed) {
-    const Edge edg = ex.edge(ed);
-    edge_nan[ed] |= !std::isfinite(ex.value(edg.v0)) || !std::isfinite(ex.value(edg.v1));
   }
   nan_points = nan_count.load();
   // A shard samples only its own edges.
