@@ -9,7 +9,9 @@
 #include <CGAL/Triangulation_vertex_base_with_info_2.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <tuple>
 
 namespace isoslice {
 
@@ -65,31 +67,258 @@ struct Traits : Kernel {
 using Vb0 = CGAL::Regular_triangulation_vertex_base_2<Kernel>;
 using Vb = CGAL::Triangulation_vertex_base_with_info_2<uint32_t, Kernel, Vb0>;  // site index
 using Fb0 = CGAL::Regular_triangulation_face_base_2<Kernel>;
-using Fb = CGAL::Triangulation_face_base_with_info_2<uint8_t, Kernel, Fb0>;  // visited flag
+using Fb = CGAL::Triangulation_face_base_with_info_2<uint32_t, Kernel, Fb0>;  // flat face index
 using Tds = CGAL::Triangulation_data_structure_2<Vb, Fb>;
 using Rt = CGAL::Regular_triangulation_2<Traits, Tds>;
 using Face_handle = Rt::Face_handle;
+
+constexpr uint32_t kNoNeighbor = 0xffffffffu;
+int ccw(int i) { return i == 2 ? 0 : i + 1; }
+int cw(int i) { return i == 0 ? 2 : i - 1; }
+
+// The finite faces of a 2D triangulation as flat arrays: face k has the
+// sites vertex[3k..3k+2] in ccw order and neighbor[3k+i] across the edge
+// opposite vertex i (kNoNeighbor on the hull), as in CGAL's convention.
+struct FlatTriangulation {
+  std::vector<uint32_t> vertex, neighbor;
+  size_t size() const { return vertex.size() / 3; }
+};
+
+// Copies the finite faces of rt, in its iteration order.
+void flatten(Rt& rt, FlatTriangulation& tri) {
+  tri.vertex.clear(), tri.neighbor.clear();
+  uint32_t n = 0;
+  for (auto f = rt.finite_faces_begin(); f != rt.finite_faces_end(); ++f) {
+    f->info() = n++;
+    for (int i = 0; i < 3; ++i) tri.vertex.push_back(f->vertex(i)->info());
+  }
+  for (auto f = rt.finite_faces_begin(); f != rt.finite_faces_end(); ++f)
+    for (int i = 0; i < 3; ++i) {
+      Face_handle g = f->neighbor(i);
+      tri.neighbor.push_back(rt.is_infinite(g) ? kNoNeighbor : g->info());
+    }
+}
+
+// CGAL's predicates on weighted points, power_test with its symbolic
+// perturbation among them; a triangulation without vertices provides them.
+const Rt& predicates() {
+  static const Rt rt;
+  return rt;
+}
+
+// The regular triangulation of sites in strictly convex position, given in
+// ccw order, without CGAL's dynamic structures: every site is a vertex (an
+// extreme point is never hidden), each site inserted lies outside the hull
+// of those before it and sees one hull edge, and Lawson flips with CGAL's
+// perturbed power test leave the unique triangulation CGAL builds too.
+// False if the sites are not strictly convex.
+bool convex_triangulation(std::span<const Rt::Weighted_point> wp, FlatTriangulation& tri) {
+  const uint32_t n = static_cast<uint32_t>(wp.size());
+  if (n < 3) return false;
+  const Rt& pr = predicates();
+  for (uint32_t i = 0; i < n; ++i)
+    if (pr.orientation(wp[i], wp[(i + 1) % n], wp[(i + 2) % n]) != CGAL::LEFT_TURN) return false;
+  tri.vertex.clear(), tri.neighbor.clear();
+  // hull_next[u]: the next inserted site ccw; hull_face[u]: the face whose
+  // edge u -> hull_next[u] is on the hull.
+  std::vector<uint32_t> hull_next(n), hull_face(n);
+  auto at = [&](uint32_t f, uint32_t v) {
+    const uint32_t* fv = &tri.vertex[3 * f];
+    return fv[0] == v ? 0 : fv[1] == v ? 1 : 2;
+  };
+  using Triple = std::array<uint32_t, 3>;
+  auto set_face = [&](uint32_t f, Triple v, Triple nb) {
+    std::copy(v.begin(), v.end(), &tri.vertex[3 * f]);
+    std::copy(nb.begin(), nb.end(), &tri.neighbor[3 * f]);
+  };
+  auto add_face = [&](uint32_t a, uint32_t b, uint32_t c) {
+    tri.vertex.resize(tri.vertex.size() + 3), tri.neighbor.resize(tri.neighbor.size() + 3);
+    const uint32_t f = static_cast<uint32_t>(tri.size() - 1);
+    set_face(f, {a, b, c}, {kNoNeighbor, kNoNeighbor, kNoNeighbor});
+    return f;
+  };
+  // Face h's neighbor `from` becomes `to`.
+  auto relink = [&](uint32_t h, uint32_t from, uint32_t to) {
+    if (h == kNoNeighbor) return;
+    for (int t = 0; t < 3; ++t)
+      if (tri.neighbor[3 * h + t] == from) tri.neighbor[3 * h + t] = to;
+  };
+  // Hull edges of face f now point to it.
+  auto claim_hull = [&](uint32_t f) {
+    for (int i = 0; i < 3; ++i)
+      if (tri.neighbor[3 * f + i] == kNoNeighbor) hull_face[tri.vertex[3 * f + ccw(i)]] = f;
+  };
+  // Three spread along the polygon first, as CGAL's insertion order: fewer flips.
+  const uint32_t a = n >= 6 ? n / 3 : 1, b = n >= 6 ? 2 * n / 3 : 2;
+  claim_hull(add_face(0, a, b));
+  hull_next[0] = a, hull_next[a] = b, hull_next[b] = 0;
+  std::vector<std::pair<uint32_t, int>> stack;  // (face, index of the new site)
+  for (uint32_t k = 1; k < n; ++k) {
+    if (k == a || k == b) continue;
+    const uint32_t prev = k - 1, next = hull_next[prev];
+    const uint32_t f = hull_face[prev];
+    const int i = cw(at(f, prev));  // edge prev -> next is opposite vertex i
+    const uint32_t g = add_face(prev, k, next);
+    tri.neighbor[3 * g + 1] = f;
+    tri.neighbor[3 * f + i] = g;
+    hull_next[prev] = k, hull_next[k] = next;
+    claim_hull(g);
+    stack.emplace_back(g, 1);
+    while (!stack.empty()) {
+      auto [gf, gi] = stack.back();
+      stack.pop_back();
+      const uint32_t nf = tri.neighbor[3 * gf + gi];
+      if (nf == kNoNeighbor) continue;
+      const uint32_t* nv = &tri.vertex[3 * nf];
+      if (pr.power_test(wp[nv[0]], wp[nv[1]], wp[nv[2]], wp[k], true) != CGAL::ON_POSITIVE_SIDE)
+        continue;
+      // Flip the edge x-y between gf = (k, x, y) and nf = (y, x, q) into
+      // gf = (k, x, q) and nf = (k, q, y).
+      const int nj = tri.neighbor[3 * nf] == gf ? 0 : tri.neighbor[3 * nf + 1] == gf ? 1 : 2;
+      const uint32_t x = tri.vertex[3 * gf + ccw(gi)], y = tri.vertex[3 * gf + cw(gi)];
+      const uint32_t q = nv[nj];
+      const uint32_t ea = tri.neighbor[3 * gf + cw(gi)], eb = tri.neighbor[3 * gf + ccw(gi)];
+      const uint32_t ec = tri.neighbor[3 * nf + ccw(nj)], ed = tri.neighbor[3 * nf + cw(nj)];
+      set_face(gf, {k, x, q}, {ec, nf, ea});
+      set_face(nf, {k, q, y}, {ed, eb, gf});
+      relink(ec, nf, gf);
+      relink(eb, gf, nf);
+      claim_hull(gf), claim_hull(nf);
+      stack.emplace_back(gf, 0);
+      stack.emplace_back(nf, 0);
+    }
+  }
+  return true;
+}
+
+// The positive/negative chains of a triangulation of the sites, its hull
+// edges and (if asked) its same-sign chords. `interior`: some site may lie
+// inside the hull; without one the faces form a tree and no chain closes.
+void walk_chains(std::span<const PowerSite> sites, std::span<const Rt::Weighted_point> wp,
+                 const FlatTriangulation& tri, bool interior, const PowerChainOptions& opts,
+                 PowerChains& out) {
+  const size_t nf = tri.size();
+  auto sign_at = [&](uint32_t f, int i) { return sites[tri.vertex[3 * f + i]].sign; };
+  // The edge through which a walk leaves face f: the +/- edge whose cw vertex
+  // is positive, so that positive sites stay on the left of the walk.
+  auto exit_edge = [&](uint32_t f) -> int {
+    for (int i = 0; i < 3; ++i)
+      if (sign_at(f, cw(i)) > 0 && sign_at(f, ccw(i)) < 0) return i;
+    return -1;
+  };
+  // Rounding depends on the order of the corners: start at the lowest site,
+  // so that the center does not depend on how the face was built.
+  auto center = [&](uint32_t f) {
+    const uint32_t* v = &tri.vertex[3 * f];
+    const int r = v[0] < v[1] ? (v[0] < v[2] ? 0 : 2) : (v[1] < v[2] ? 1 : 2);
+    Rt::Bare_point c = Traits().construct_weighted_circumcenter_2_object()(
+        wp[v[r]], wp[v[ccw(r)]], wp[v[cw(r)]]);
+    return Vec2{c.x(), c.y()};
+  };
+  // Hull edge (f, i) as boundary indices in ccw order of the hull.
+  auto hull_pair = [&](uint32_t f, int i) {
+    return std::pair{sites[tri.vertex[3 * f + ccw(i)]].boundary_index,
+                     sites[tri.vertex[3 * f + cw(i)]].boundary_index};
+  };
+
+  if (opts.same_sign_chords) {
+    for (uint32_t f = 0; f < nf; ++f)
+      for (int i = 0; i < 3; ++i) {
+        const uint32_t g = tri.neighbor[3 * f + i];
+        if (g == kNoNeighbor || g < f) continue;  // hull edge, or seen from g
+        const uint32_t u = tri.vertex[3 * f + cw(i)], v = tri.vertex[3 * f + ccw(i)];
+        if (sites[u].sign == sites[v].sign) out.same_sign_chords.emplace_back(std::min(u, v), std::max(u, v));
+      }
+    std::sort(out.same_sign_chords.begin(), out.same_sign_chords.end());
+  }
+
+  // Hull edges in ccw order from boundary index 0; open chains start at
+  // those going from + to -, in that order.
+  struct HullEdge {
+    uint32_t first, second, face;
+    int edge;
+  };
+  std::vector<HullEdge> hull;
+  for (uint32_t f = 0; f < nf; ++f)
+    for (int i = 0; i < 3; ++i)
+      if (tri.neighbor[3 * f + i] == kNoNeighbor) {
+        auto [a, b] = hull_pair(f, i);
+        hull.push_back({a, b, f, i});
+      }
+  std::sort(hull.begin(), hull.end(), [](const HullEdge& x, const HullEdge& y) { return x.first < y.first; });
+  out.hull_edges.reserve(hull.size());
+  for (const HullEdge& h : hull) out.hull_edges.emplace_back(h.first, h.second);
+
+  std::vector<uint8_t> visited(nf, 0);
+  const size_t max_steps = 4 * nf + 8;
+  for (const HullEdge& h : hull) {
+    if (!(sign_at(h.face, ccw(h.edge)) > 0 && sign_at(h.face, cw(h.edge)) < 0)) continue;
+    PowerChain chain;
+    chain.entry_first = h.first, chain.entry_second = h.second;
+    uint32_t cur = h.face;
+    size_t steps = 0;
+    for (;;) {
+      if (visited[cur] || ++steps > max_steps) return;  // inconsistent walk
+      visited[cur] = 1;
+      chain.points.push_back(center(cur));
+      const int e = exit_edge(cur);
+      if (e < 0) return;
+      const uint32_t next = tri.neighbor[3 * cur + e];
+      if (next == kNoNeighbor) {
+        std::tie(chain.exit_first, chain.exit_second) = hull_pair(cur, e);
+        break;
+      }
+      cur = next;
+    }
+    out.chains.push_back(std::move(chain));
+  }
+  // Whatever mixed face is left lies on a closed chain.
+  for (uint32_t f = 0; interior && f < nf; ++f) {
+    if (visited[f] || exit_edge(f) < 0) continue;
+    PowerChain chain;
+    chain.closed = true;
+    uint32_t cur = f;
+    size_t steps = 0;
+    do {
+      if (cur == kNoNeighbor || visited[cur] || ++steps > max_steps) return;
+      visited[cur] = 1;
+      chain.points.push_back(center(cur));
+      const int e = exit_edge(cur);
+      if (e < 0) return;
+      cur = tri.neighbor[3 * cur + e];
+    } while (cur != f);
+    out.chains.push_back(std::move(chain));
+  }
+  out.ok = true;
+}
 
 }  // namespace
 
 PowerChains power_bisector_chains(std::span<const PowerSite> sites,
                                   const PowerChainOptions& opts) {
   PowerChains out;
+  std::vector<Rt::Weighted_point> wp;
+  wp.reserve(sites.size());
+  for (const PowerSite& st : sites)
+    wp.emplace_back(Rt::Bare_point(st.position.x, st.position.y), st.weight);
+  uint32_t lead = 0;  // leading boundary sites (power_face lists them first, in ccw order)
+  while (lead < sites.size() && sites[lead].boundary_index != PowerSite::kInteriorSite) ++lead;
+  const bool interior = lead < sites.size();
+  FlatTriangulation tri;
+  if (!interior && convex_triangulation(wp, tri)) {
+    walk_chains(sites, wp, tri, false, opts, out);
+    return out;
+  }
   Rt rt;
   // Boundary sites come in ccw order around a convex polygon. Three spread
   // along it go first; then each next site lies just outside the hull, by the
   // one inserted before it, which is the hint: every location is a step or
   // two, and the range insert's spatial sort is not needed. Interior sites
   // (given last) follow. The regular triangulation does not depend on the
-  // order (up to ties between co-circular sites).
-  uint32_t lead = 0;  // leading boundary sites (power_face lists them first, in ccw order)
-  while (lead < sites.size() && sites[lead].boundary_index != PowerSite::kInteriorSite) ++lead;
-  const bool interior = lead < sites.size();
+  // order (CGAL breaks ties between co-circular sites by symbolic perturbation).
   Face_handle hint;
   auto insert = [&](uint32_t i) {
-    const PowerSite& st = sites[i];
-    Rt::Vertex_handle v =
-        rt.insert(Rt::Weighted_point(Rt::Bare_point(st.position.x, st.position.y), st.weight), hint);
+    Rt::Vertex_handle v = rt.insert(wp[i], hint);
     if (v != Rt::Vertex_handle()) {
       v->info() = i;
       hint = v->face();
@@ -106,98 +335,8 @@ PowerChains power_bisector_chains(std::span<const PowerSite> sites,
   for (uint32_t i = next; i < sites.size(); ++i) insert(i);
   out.hidden_sites = rt.number_of_hidden_vertices();
   if (rt.dimension() < 2) return out;
-
-  auto sign_of = [&](Rt::Vertex_handle v) -> int {
-    return rt.is_infinite(v) ? 0 : sites[v->info()].sign;
-  };
-  for (auto f = rt.all_faces_begin(); f != rt.all_faces_end(); ++f) f->info() = 0;
-
-  // The edge through which a walk leaves face f: the +/- edge whose cw vertex
-  // is positive, so that positive sites stay on the left of the walk.
-  auto exit_edge = [&](Face_handle f) -> int {
-    for (int i = 0; i < 3; ++i) {
-      if (sign_of(f->vertex(Rt::cw(i))) > 0 && sign_of(f->vertex(Rt::ccw(i))) < 0) return i;
-    }
-    return -1;
-  };
-  auto center = [&](Face_handle f) {
-    Rt::Bare_point c = rt.weighted_circumcenter(f);
-    return Vec2{c.x(), c.y()};
-  };
-  // Hull edge of infinite face f, as boundary indices in ccw order of the hull.
-  auto hull_pair = [&](Face_handle f, uint32_t& first, uint32_t& second) {
-    int j = f->index(rt.infinite_vertex());
-    first = sites[f->vertex(Rt::cw(j))->info()].boundary_index;
-    second = sites[f->vertex(Rt::ccw(j))->info()].boundary_index;
-  };
-
-  if (opts.same_sign_chords) {
-    for (auto eit = rt.finite_edges_begin(); eit != rt.finite_edges_end(); ++eit) {
-      Face_handle f = eit->first;
-      int i = eit->second;
-      if (rt.is_infinite(f) || rt.is_infinite(f->neighbor(i))) continue;  // hull edge
-      auto u = f->vertex(Rt::cw(i)), v = f->vertex(Rt::ccw(i));
-      if (sign_of(u) == sign_of(v))
-        out.same_sign_chords.emplace_back(std::min(u->info(), v->info()), std::max(u->info(), v->info()));
-    }
-    // The edge iterator reports an edge from whichever of its two faces has
-    // the lower address, so its order and direction depend on the heap: sort,
-    // so that the chords (and what is sampled along them) do not.
-    std::sort(out.same_sign_chords.begin(), out.same_sign_chords.end());
-  }
-
-  const size_t max_steps = 4 * rt.number_of_faces() + 8;
-  // Every infinite face is a hull edge; open chains start at those going
-  // from + to -.
-  out.hull_edges.reserve(rt.number_of_vertices());
-  for (auto fit = rt.all_faces_begin(); fit != rt.all_faces_end(); ++fit) {
-    Face_handle f = fit;
-    if (!rt.is_infinite(f)) continue;
-    uint32_t a, b;
-    hull_pair(f, a, b);
-    out.hull_edges.emplace_back(a, b);
-    int j = f->index(rt.infinite_vertex());
-    if (!(sign_of(f->vertex(Rt::cw(j))) > 0 && sign_of(f->vertex(Rt::ccw(j))) < 0)) continue;
-    PowerChain chain;
-    chain.entry_first = a, chain.entry_second = b;
-    Face_handle cur = f->neighbor(j);
-    size_t steps = 0;
-    while (!rt.is_infinite(cur)) {
-      if (cur->info() || ++steps > max_steps) return out;  // inconsistent walk
-      cur->info() = 1;
-      chain.points.push_back(center(cur));
-      int e = exit_edge(cur);
-      if (e < 0) return out;
-      cur = cur->neighbor(e);
-    }
-    hull_pair(cur, chain.exit_first, chain.exit_second);
-    out.chains.push_back(std::move(chain));
-  }
-  // With every site on the hull the finite faces form a tree (no vertex is
-  // enclosed), so there is no closed chain to look for.
-  if (!interior) {
-    out.ok = true;
-    return out;
-  }
-  // Whatever mixed finite face is left lies on a closed chain.
-  for (auto fit = rt.finite_faces_begin(); fit != rt.finite_faces_end(); ++fit) {
-    Face_handle f = fit;
-    if (f->info() || exit_edge(f) < 0) continue;
-    PowerChain chain;
-    chain.closed = true;
-    Face_handle cur = f;
-    size_t steps = 0;
-    do {
-      if (rt.is_infinite(cur) || cur->info() || ++steps > max_steps) return out;
-      cur->info() = 1;
-      chain.points.push_back(center(cur));
-      int e = exit_edge(cur);
-      if (e < 0) return out;
-      cur = cur->neighbor(e);
-    } while (cur != f);
-    out.chains.push_back(std::move(chain));
-  }
-  out.ok = true;
+  flatten(rt, tri);
+  walk_chains(sites, wp, tri, interior, opts, out);
   return out;
 }
 

@@ -44,7 +44,8 @@ struct PowerChains {
   std::vector<PowerChain> chains;
   size_t hidden_sites = 0;  ///< Sites whose power cell is empty.
   /// Every hull edge of the triangulation as (first, second) boundary indices
-  /// in counter-clockwise order; a hull edge skips the hidden sites between.
+  /// in counter-clockwise order, sorted by first; a hull edge skips the hidden
+  /// sites between. Open chains come in the same order of their entry edges.
   std::vector<std::pair<uint32_t, uint32_t>> hull_edges;
   /// Interior edges of the triangulation joining two sites of the same sign,
   /// as site indices (lower first), sorted. The diagram asserts that the region of that sign is
@@ -56,8 +57,11 @@ struct PowerChainOptions {
   bool same_sign_chords = true;  ///< Fill PowerChains::same_sign_chords (skip: saves an edge pass).
 };
 
-/// Builds the 2D power diagram (CGAL Regular_triangulation_2, exact
-/// predicates) of the sites and returns its positive/negative chains.
+/// Builds the 2D power diagram of the sites (the regular triangulation with
+/// CGAL's exact predicates and symbolic perturbation; CGAL
+/// Regular_triangulation_2 when there are interior sites, a direct flip
+/// algorithm when all are on the strictly convex boundary) and returns its
+/// positive/negative chains. The result does not depend on which builds it.
 /// Boundary sites must be in convex position along the triangle's boundary,
 /// given in counter-clockwise order of boundary_index, before any interior
 /// site (the insertion order relies on it; the result does not).
