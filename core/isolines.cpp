@@ -937,6 +937,12 @@ struct FaceWork {
   struct SignSites {
     std::vector<double> x, y, s;  // 2D position and |f - c| of the sites of one sign
   } sign_sites[2];
+  // power_face: its sites, diagram and the hull-edge mapping.
+  std::vector<PowerSite> sites, scaled;
+  PowerWorkspace power;
+  PowerChains chains;
+  std::vector<int> chain_of_entry, chain_of_exit, chain_begin, chain_end, hull_events;
+  std::vector<std::pair<int, int>> pairs;
 };
 
 // Builds the ccw boundary of face f: corners, Steiner samples and crossings.
@@ -1160,7 +1166,8 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   }
   std::vector<double>& radius = w.radius;
   site_radii(ex, fr, w, c, pos2, radius);
-  std::vector<PowerSite> sites(m);
+  std::vector<PowerSite>& sites = w.sites;
+  sites.resize(m);
   for (uint32_t i = 0; i < m; ++i)
     sites[i] = {pos2[i], radius[i] * radius[i], static_cast<int8_t>(w.items[w.site_item[i]].sign), i};
   // A hidden loop gets a grid of interior samples around it as well, so that
@@ -1219,25 +1226,24 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   // Only the chord test of ambiguous faces reads the same-sign chords.
   PowerChainOptions pco;
   pco.same_sign_chords = ambiguous;
+  PowerChains& pc = w.chains;
+  std::vector<PowerSite>& scaled = w.scaled;
   auto build = [&]() {
-    PowerChains res;
     if (!stride && weight_scale == 1.0) {
-      res = power_bisector_chains(sites, pco);  // the common case: no copy
+      power_bisector_chains(sites, pco, w.power, pc);  // the common case: no copy
     } else {
-      std::vector<PowerSite> scaled;
-      scaled.reserve(sites.size());
+      scaled.clear();
       for (size_t i = 0; i < sites.size(); ++i)
         if (i >= keep.size() || keep[i]) scaled.push_back(sites[i]);
       for (PowerSite& st : scaled) st.weight *= weight_scale;
-      res = power_bisector_chains(scaled, pco);
+      power_bisector_chains(scaled, pco, w.power, pc);
     }
-    while (ambiguous && (res.hidden_sites > 0 || !res.ok) && weight_scale > 0) {
+    while (ambiguous && (pc.hidden_sites > 0 || !pc.ok) && weight_scale > 0) {
       weight_scale = weight_scale > 0.01 ? weight_scale * 0.25 : 0.0;
-      std::vector<PowerSite> scaled = sites;
+      scaled = sites;
       for (PowerSite& st : scaled) st.weight *= weight_scale;
-      res = power_bisector_chains(scaled, pco);
+      power_bisector_chains(scaled, pco, w.power, pc);
     }
-    return res;
   };
   // A region of one sign can join two boundary intervals through a channel
   // thinner than the sample spacing (a cusp tip crossing a face): its
@@ -1287,7 +1293,7 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
       }
     }
   }
-  PowerChains pc = build();
+  build();
   if (ambiguous) {
     for (int round = 0; round < 4 && pc.ok; ++round) {
       std::vector<Vec3> probe;
@@ -1315,7 +1321,7 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
         q = (q / kPerChord + 1) * kPerChord - 1;  // one contradiction per chord
       }
       if (!added) break;
-      pc = build();
+      build();
     }
   }
 
@@ -1333,7 +1339,7 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   // are thinned (the tolerance mode adds points where the curve needs them).
   const double min_spacing = ex.opts.min_point_spacing *
                              std::max({norm(t1 - t0), norm(t2 - t1), norm(t0 - t2)});
-  auto add_interior = [&](CurvePiece& p, const std::vector<Vec2>& pts) {
+  auto add_interior = [&](CurvePiece& p, std::span<const Vec2> pts) {
     bool have_last = false;
     Vec2 last{};
     if (p.begin != kNone) {
@@ -1355,19 +1361,25 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   bool ok = pc.ok;
   if (ok) {
     // Map every hull edge to the events in its span of gaps.
-    std::vector<int> chain_of_entry(m, -1), chain_of_exit(m, -1);
+    std::vector<int>& chain_of_entry = w.chain_of_entry;
+    std::vector<int>& chain_of_exit = w.chain_of_exit;
+    chain_of_entry.assign(m, -1), chain_of_exit.assign(m, -1);
     for (size_t k = 0; k < pc.chains.size(); ++k) {
       const PowerChain& ch = pc.chains[k];
       if (ch.closed) continue;
       chain_of_entry[ch.entry_first] = static_cast<int>(k);
       chain_of_exit[ch.exit_first] = static_cast<int>(k);
     }
-    std::vector<int> chain_begin(pc.chains.size(), -1), chain_end(pc.chains.size(), -1);
-    std::vector<std::pair<int, int>> pairs;
+    std::vector<int>& chain_begin = w.chain_begin;
+    std::vector<int>& chain_end = w.chain_end;
+    chain_begin.assign(pc.chains.size(), -1), chain_end.assign(pc.chains.size(), -1);
+    std::vector<std::pair<int, int>>& pairs = w.pairs;
+    pairs.clear();
     size_t covered = 0, used = 0;
     for (auto [a, b] : pc.hull_edges) {
       if (a >= m || b >= m) { ok = false; break; }
-      std::vector<int> evs;
+      std::vector<int>& evs = w.hull_events;
+      evs.clear();
       for (uint32_t g = a; g != b; g = (g + 1) % m) {
         ++covered;
         if (w.gap_event[g] >= 0) evs.push_back(w.gap_event[g]);
@@ -1402,7 +1414,7 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
           CurvePiece p;
           p.face = static_cast<uint32_t>(f);
           p.iso = iso;
-          add_interior(p, ch.points);
+          add_interior(p, pc.chain_points(ch));
           if (p.interior.size() >= 3) {
             out.pieces.push_back(std::move(p));
             ++out.interior_loops;
@@ -1410,7 +1422,7 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
           continue;
         }
         CurvePiece p = piece_between(chain_begin[k], chain_end[k]);
-        add_interior(p, ch.points);
+        add_interior(p, pc.chain_points(ch));
         out.pieces.push_back(std::move(p));
       }
       for (auto [s, e] : pairs) out.pieces.push_back(piece_between(s, e));

@@ -84,6 +84,27 @@ struct FlatTriangulation {
   size_t size() const { return vertex.size() / 3; }
 };
 
+struct HullEdge {
+  uint32_t first, second, face;  // boundary indices in ccw order; the face inside
+  int edge;                      // the face's index of the edge
+};
+
+}  // namespace
+
+struct PowerWorkspace::Scratch {
+  std::vector<Rt::Weighted_point> wp;
+  FlatTriangulation tri;
+  std::vector<uint32_t> hull_next, hull_face;   // convex_triangulation
+  std::vector<std::pair<uint32_t, int>> stack;  // convex_triangulation
+  std::vector<HullEdge> hull;                   // walk_chains
+  std::vector<uint8_t> visited;                 // walk_chains
+};
+
+PowerWorkspace::PowerWorkspace() : scratch_(std::make_unique<Scratch>()) {}
+PowerWorkspace::~PowerWorkspace() = default;
+
+namespace {
+
 // Copies the finite faces of rt, in its iteration order.
 void flatten(Rt& rt, FlatTriangulation& tri) {
   tri.vertex.clear(), tri.neighbor.clear();
@@ -112,7 +133,9 @@ const Rt& predicates() {
 // of those before it and sees one hull edge, and Lawson flips with CGAL's
 // perturbed power test leave the unique triangulation CGAL builds too.
 // False if the sites are not strictly convex.
-bool convex_triangulation(std::span<const Rt::Weighted_point> wp, FlatTriangulation& tri) {
+bool convex_triangulation(PowerWorkspace::Scratch& ws) {
+  const std::span<const Rt::Weighted_point> wp = ws.wp;
+  FlatTriangulation& tri = ws.tri;
   const uint32_t n = static_cast<uint32_t>(wp.size());
   if (n < 3) return false;
   const Rt& pr = predicates();
@@ -121,7 +144,9 @@ bool convex_triangulation(std::span<const Rt::Weighted_point> wp, FlatTriangulat
   tri.vertex.clear(), tri.neighbor.clear();
   // hull_next[u]: the next inserted site ccw; hull_face[u]: the face whose
   // edge u -> hull_next[u] is on the hull.
-  std::vector<uint32_t> hull_next(n), hull_face(n);
+  std::vector<uint32_t>& hull_next = ws.hull_next;
+  std::vector<uint32_t>& hull_face = ws.hull_face;
+  hull_next.resize(n), hull_face.resize(n);
   auto at = [&](uint32_t f, uint32_t v) {
     const uint32_t* fv = &tri.vertex[3 * f];
     return fv[0] == v ? 0 : fv[1] == v ? 1 : 2;
@@ -152,7 +177,8 @@ bool convex_triangulation(std::span<const Rt::Weighted_point> wp, FlatTriangulat
   const uint32_t a = n >= 6 ? n / 3 : 1, b = n >= 6 ? 2 * n / 3 : 2;
   claim_hull(add_face(0, a, b));
   hull_next[0] = a, hull_next[a] = b, hull_next[b] = 0;
-  std::vector<std::pair<uint32_t, int>> stack;  // (face, index of the new site)
+  std::vector<std::pair<uint32_t, int>>& stack = ws.stack;  // (face, index of the new site)
+  stack.clear();
   for (uint32_t k = 1; k < n; ++k) {
     if (k == a || k == b) continue;
     const uint32_t prev = k - 1, next = hull_next[prev];
@@ -194,9 +220,10 @@ bool convex_triangulation(std::span<const Rt::Weighted_point> wp, FlatTriangulat
 // The positive/negative chains of a triangulation of the sites, its hull
 // edges and (if asked) its same-sign chords. `interior`: some site may lie
 // inside the hull; without one the faces form a tree and no chain closes.
-void walk_chains(std::span<const PowerSite> sites, std::span<const Rt::Weighted_point> wp,
-                 const FlatTriangulation& tri, bool interior, const PowerChainOptions& opts,
-                 PowerChains& out) {
+void walk_chains(std::span<const PowerSite> sites, PowerWorkspace::Scratch& ws, bool interior,
+                 const PowerChainOptions& opts, PowerChains& out) {
+  const std::span<const Rt::Weighted_point> wp = ws.wp;
+  const FlatTriangulation& tri = ws.tri;
   const size_t nf = tri.size();
   auto sign_at = [&](uint32_t f, int i) { return sites[tri.vertex[3 * f + i]].sign; };
   // The edge through which a walk leaves face f: the +/- edge whose cw vertex
@@ -234,11 +261,8 @@ void walk_chains(std::span<const PowerSite> sites, std::span<const Rt::Weighted_
 
   // Hull edges in ccw order from boundary index 0; open chains start at
   // those going from + to -, in that order.
-  struct HullEdge {
-    uint32_t first, second, face;
-    int edge;
-  };
-  std::vector<HullEdge> hull;
+  std::vector<HullEdge>& hull = ws.hull;
+  hull.clear();
   for (uint32_t f = 0; f < nf; ++f)
     for (int i = 0; i < 3; ++i)
       if (tri.neighbor[3 * f + i] == kNoNeighbor) {
@@ -249,18 +273,20 @@ void walk_chains(std::span<const PowerSite> sites, std::span<const Rt::Weighted_
   out.hull_edges.reserve(hull.size());
   for (const HullEdge& h : hull) out.hull_edges.emplace_back(h.first, h.second);
 
-  std::vector<uint8_t> visited(nf, 0);
+  std::vector<uint8_t>& visited = ws.visited;
+  visited.assign(nf, 0);
   const size_t max_steps = 4 * nf + 8;
   for (const HullEdge& h : hull) {
     if (!(sign_at(h.face, ccw(h.edge)) > 0 && sign_at(h.face, cw(h.edge)) < 0)) continue;
     PowerChain chain;
     chain.entry_first = h.first, chain.entry_second = h.second;
+    chain.point_begin = static_cast<uint32_t>(out.points.size());
     uint32_t cur = h.face;
     size_t steps = 0;
     for (;;) {
-      if (visited[cur] || ++steps > max_steps) return;  // inconsistent walk
+      if (visited[cur] || ++steps > max_steps) return;  // inconsistent walk: not ok
       visited[cur] = 1;
-      chain.points.push_back(center(cur));
+      out.points.push_back(center(cur));
       const int e = exit_edge(cur);
       if (e < 0) return;
       const uint32_t next = tri.neighbor[3 * cur + e];
@@ -270,44 +296,49 @@ void walk_chains(std::span<const PowerSite> sites, std::span<const Rt::Weighted_
       }
       cur = next;
     }
-    out.chains.push_back(std::move(chain));
+    chain.point_end = static_cast<uint32_t>(out.points.size());
+    out.chains.push_back(chain);
   }
   // Whatever mixed face is left lies on a closed chain.
   for (uint32_t f = 0; interior && f < nf; ++f) {
     if (visited[f] || exit_edge(f) < 0) continue;
     PowerChain chain;
     chain.closed = true;
+    chain.point_begin = static_cast<uint32_t>(out.points.size());
     uint32_t cur = f;
     size_t steps = 0;
     do {
       if (cur == kNoNeighbor || visited[cur] || ++steps > max_steps) return;
       visited[cur] = 1;
-      chain.points.push_back(center(cur));
+      out.points.push_back(center(cur));
       const int e = exit_edge(cur);
       if (e < 0) return;
       cur = tri.neighbor[3 * cur + e];
     } while (cur != f);
-    out.chains.push_back(std::move(chain));
+    chain.point_end = static_cast<uint32_t>(out.points.size());
+    out.chains.push_back(chain);
   }
   out.ok = true;
 }
 
 }  // namespace
 
-PowerChains power_bisector_chains(std::span<const PowerSite> sites,
-                                  const PowerChainOptions& opts) {
-  PowerChains out;
-  std::vector<Rt::Weighted_point> wp;
-  wp.reserve(sites.size());
+void power_bisector_chains(std::span<const PowerSite> sites, const PowerChainOptions& opts,
+                           PowerWorkspace& workspace, PowerChains& out) {
+  out.ok = false;
+  out.chains.clear(), out.points.clear(), out.hull_edges.clear(), out.same_sign_chords.clear();
+  out.hidden_sites = 0;
+  PowerWorkspace::Scratch& ws = *workspace.scratch_;
+  std::vector<Rt::Weighted_point>& wp = ws.wp;
+  wp.clear();
   for (const PowerSite& st : sites)
     wp.emplace_back(Rt::Bare_point(st.position.x, st.position.y), st.weight);
   uint32_t lead = 0;  // leading boundary sites (power_face lists them first, in ccw order)
   while (lead < sites.size() && sites[lead].boundary_index != PowerSite::kInteriorSite) ++lead;
   const bool interior = lead < sites.size();
-  FlatTriangulation tri;
-  if (!interior && convex_triangulation(wp, tri)) {
-    walk_chains(sites, wp, tri, false, opts, out);
-    return out;
+  if (!interior && convex_triangulation(ws)) {
+    walk_chains(sites, ws, false, opts, out);
+    return;
   }
   Rt rt;
   // Boundary sites come in ccw order around a convex polygon. Three spread
@@ -334,10 +365,9 @@ PowerChains power_bisector_chains(std::span<const PowerSite> sites,
   }
   for (uint32_t i = next; i < sites.size(); ++i) insert(i);
   out.hidden_sites = rt.number_of_hidden_vertices();
-  if (rt.dimension() < 2) return out;
-  flatten(rt, tri);
-  walk_chains(sites, wp, tri, interior, opts, out);
-  return out;
+  if (rt.dimension() < 2) return;
+  flatten(rt, ws.tri);
+  walk_chains(sites, ws, interior, opts, out);
 }
 
 }  // namespace isoslice

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <utility>
 #include <vector>
@@ -34,14 +35,18 @@ struct PowerChain {
   uint32_t exit_first = 0, exit_second = 0;
   bool closed = false;
   /// Power-diagram vertices along the chain, in order (may lie outside the
-  /// triangle; the caller clips).
-  std::vector<Vec2> points;
+  /// triangle; the caller clips): PowerChains::points[point_begin, point_end).
+  uint32_t point_begin = 0, point_end = 0;
 };
 
 struct PowerChains {
   bool ok = false;  ///< False if the sites span less than 2 dimensions or the walk failed;
                     ///< the caller then pairs crossings without the diagram.
   std::vector<PowerChain> chains;
+  std::vector<Vec2> points;  ///< The chains' points, chain after chain.
+  std::span<const Vec2> chain_points(const PowerChain& ch) const {
+    return std::span<const Vec2>(points).subspan(ch.point_begin, ch.point_end - ch.point_begin);
+  }
   size_t hidden_sites = 0;  ///< Sites whose power cell is empty.
   /// Every hull edge of the triangulation as (first, second) boundary indices
   /// in counter-clockwise order, sorted by first; a hull edge skips the hidden
@@ -65,7 +70,23 @@ struct PowerChainOptions {
 /// Boundary sites must be in convex position along the triangle's boundary,
 /// given in counter-clockwise order of boundary_index, before any interior
 /// site (the insertion order relies on it; the result does not).
-PowerChains power_bisector_chains(std::span<const PowerSite> sites,
-                                  const PowerChainOptions& opts = {});
+/// Memory power_bisector_chains reuses from call to call (one per thread).
+class PowerWorkspace {
+ public:
+  PowerWorkspace();
+  ~PowerWorkspace();
+  PowerWorkspace(const PowerWorkspace&) = delete;
+  PowerWorkspace& operator=(const PowerWorkspace&) = delete;
+  struct Scratch;
+
+ private:
+  friend void power_bisector_chains(std::span<const PowerSite>, const PowerChainOptions&,
+                                    PowerWorkspace&, PowerChains&);
+  std::unique_ptr<Scratch> scratch_;
+};
+
+/// Overwrites `out` (keeping its capacity).
+void power_bisector_chains(std::span<const PowerSite> sites, const PowerChainOptions& opts,
+                           PowerWorkspace& ws, PowerChains& out);
 
 }  // namespace isoslice
