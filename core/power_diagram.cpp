@@ -9,7 +9,6 @@
 #include <CGAL/Triangulation_vertex_base_with_info_2.h>
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <tuple>
 
@@ -151,15 +150,18 @@ bool convex_triangulation(PowerWorkspace::Scratch& ws) {
     const uint32_t* fv = &tri.vertex[3 * f];
     return fv[0] == v ? 0 : fv[1] == v ? 1 : 2;
   };
-  using Triple = std::array<uint32_t, 3>;
-  auto set_face = [&](uint32_t f, Triple v, Triple nb) {
-    std::copy(v.begin(), v.end(), &tri.vertex[3 * f]);
-    std::copy(nb.begin(), nb.end(), &tri.neighbor[3 * f]);
+  // Corners (a, b, c) and neighbors (na, nb, nc) of face f.
+  auto set_face = [&](uint32_t f, uint32_t a, uint32_t b, uint32_t c, uint32_t na, uint32_t nb,
+                      uint32_t nc) {
+    uint32_t* v = &tri.vertex[3 * f];
+    uint32_t* n = &tri.neighbor[3 * f];
+    v[0] = a, v[1] = b, v[2] = c;
+    n[0] = na, n[1] = nb, n[2] = nc;
   };
   auto add_face = [&](uint32_t a, uint32_t b, uint32_t c) {
     tri.vertex.resize(tri.vertex.size() + 3), tri.neighbor.resize(tri.neighbor.size() + 3);
     const uint32_t f = static_cast<uint32_t>(tri.size() - 1);
-    set_face(f, {a, b, c}, {kNoNeighbor, kNoNeighbor, kNoNeighbor});
+    set_face(f, a, b, c, kNoNeighbor, kNoNeighbor, kNoNeighbor);
     return f;
   };
   // Face h's neighbor `from` becomes `to`.
@@ -205,8 +207,8 @@ bool convex_triangulation(PowerWorkspace::Scratch& ws) {
       const uint32_t q = nv[nj];
       const uint32_t ea = tri.neighbor[3 * gf + cw(gi)], eb = tri.neighbor[3 * gf + ccw(gi)];
       const uint32_t ec = tri.neighbor[3 * nf + ccw(nj)], ed = tri.neighbor[3 * nf + cw(nj)];
-      set_face(gf, {k, x, q}, {ec, nf, ea});
-      set_face(nf, {k, q, y}, {ed, eb, gf});
+      set_face(gf, k, x, q, ec, nf, ea);
+      set_face(nf, k, q, y, ed, eb, gf);
       relink(ec, nf, gf);
       relink(eb, gf, nf);
       claim_hull(gf), claim_hull(nf);
