@@ -39,6 +39,14 @@ double seconds_since(Clock::time_point t0) {
 
 constexpr uint32_t kNone = kNoFace;
 constexpr size_t kEvalBatch = 1024;
+// Points per parallel task of the loops over curve points (refinement,
+// crossings), which run once per Newton step: a few thousand points are
+// less work than waking a helper thread and waiting for it (tens of
+// microseconds per loop on a virtual machine; bear's refinement took longer
+// on two threads than on one), so they stay on the calling thread. A
+// multiple of kEvalBatch, so that the field still sees the same batches.
+constexpr size_t kPointChunk = 8 * kEvalBatch;
+static_assert(kPointChunk % kEvalBatch == 0);
 constexpr size_t kProbeGroup = 4;  // faces per group bound of the loop search
 
 // Local orthonormal frame of a face: origin at corner 0, x along edge 0.
@@ -226,17 +234,20 @@ struct Extraction {
     return lerp(mesh.vertex(ed.v0), mesh.vertex(ed.v1), t);
   }
 
-  // Evaluates the field at many points in parallel batches.
+  // Evaluates the field at many points, kEvalBatch per field call, `chunk`
+  // (a multiple of kEvalBatch) per parallel task.
   void evaluate(std::span<const Vec3> pts, std::span<const uint32_t> faces,
-                std::span<double> values, std::span<Vec3> grads) {
+                std::span<double> values, std::span<Vec3> grads, size_t chunk = kEvalBatch) {
     ParallelOptions p = par;
-    p.grain = kEvalBatch;
+    p.grain = chunk;
     parallel_for(
         pts.size(),
         [&](size_t b, size_t e) {
-          field.evaluate(pts.subspan(b, e - b),
-                         faces.empty() ? faces : faces.subspan(b, e - b),
-                         values.subspan(b, e - b), grads.subspan(b, e - b));
+          for (; b < e; b += kEvalBatch) {
+            const size_t n = std::min(kEvalBatch, e - b);
+            field.evaluate(pts.subspan(b, n), faces.empty() ? faces : faces.subspan(b, n),
+                           values.subspan(b, n), grads.subspan(b, n));
+          }
         },
         p);
     evaluations += pts.size();
@@ -271,22 +282,37 @@ size_t refine_points(Extraction& ex, std::vector<RefinePoint>& pts, double c) {
     pos[i] = pts[i].p;
     faces[i] = pts[i].face;
   }
-  // Unit normal of each point's face, once rather than every iteration
-  // (points of one face are consecutive).
+  // The per-point work runs in the evaluation's parallel tasks, batch by
+  // batch (the batches of Extraction::evaluate).
+  ParallelOptions par = ex.par;
+  par.grain = kPointChunk;
+  auto for_batches = [&](size_t count, const std::function<void(size_t, size_t)>& body) {
+    parallel_for(
+        count,
+        [&](size_t b, size_t e) {
+          for (; b < e; b += kEvalBatch) body(b, std::min(e, b + kEvalBatch));
+        },
+        par);
+    ex.evaluations += count;
+  };
+  auto evaluate_in = [&](size_t b, size_t e, std::span<const Vec3> at, std::span<const uint32_t> in,
+                         std::span<double> vals, std::span<Vec3> grads) {
+    ex.field.evaluate(at.subspan(b, e - b), in.subspan(b, e - b), vals.subspan(b, e - b),
+                      grads.subspan(b, e - b));
+  };
+  // Unit normal of each point's face, once rather than every iteration.
   std::vector<Vec3> normal(n);
-  for (size_t i = 0; i < n; ++i) {
-    if (i > 0 && faces[i] == faces[i - 1]) {
-      normal[i] = normal[i - 1];
-      continue;
+  for_batches(n, [&](size_t b, size_t e) {
+    for (size_t i = b; i < e; ++i) {
+      const uint32_t f = faces[i];
+      Vec3 a = ex.mesh.vertex(ex.mesh.corner(f, 0)), bb = ex.mesh.vertex(ex.mesh.corner(f, 1)),
+           cc = ex.mesh.vertex(ex.mesh.corner(f, 2));
+      Vec3 nrm = cross(bb - a, cc - a);
+      normal[i] = (1.0 / norm(nrm)) * nrm;
     }
-    const uint32_t f = faces[i];
-    Vec3 a = ex.mesh.vertex(ex.mesh.corner(f, 0)), b = ex.mesh.vertex(ex.mesh.corner(f, 1)),
-         cc = ex.mesh.vertex(ex.mesh.corner(f, 2));
-    Vec3 nrm = cross(b - a, cc - a);
-    normal[i] = (1.0 / norm(nrm)) * nrm;
-  }
-  ex.evaluate(pos, faces, s, g);
-  for (size_t i = 0; i < n; ++i) s[i] -= c;
+    evaluate_in(b, e, pos, faces, s, g);
+    for (size_t i = b; i < e; ++i) s[i] -= c;
+  });
   // Every point takes at least one Newton step: it is cheap, and a point
   // that starts just inside the tolerance ends far below it.
   std::vector<uint32_t> active;
@@ -296,45 +322,48 @@ size_t refine_points(Extraction& ex, std::vector<RefinePoint>& pts, double c) {
   std::vector<uint32_t> aface;
   std::vector<double> aval;
   std::vector<Vec3> agrad;
+  std::vector<uint8_t> again;
   for (int it = 0; it < 4 * ex.opts.max_refine_iterations && !active.empty(); ++it) {
-    apos.resize(active.size());
-    aface.resize(active.size());
-    for (size_t k = 0; k < active.size(); ++k) {
-      uint32_t i = active[k];
-      const uint32_t f = faces[i];
-      Vec3 a = ex.mesh.vertex(ex.mesh.corner(f, 0)), b = ex.mesh.vertex(ex.mesh.corner(f, 1)),
-           cc = ex.mesh.vertex(ex.mesh.corner(f, 2));
-      const Vec3 nrm = normal[i];
-      Vec3 t = g[i] - dot(g[i], nrm) * nrm;
-      double t2 = norm2(t);
-      Vec3 q = pos[i];
-      if (t2 > 0 && std::isfinite(t2)) q = pos[i] - (step[i] * s[i] / t2) * t;
-      apos[k] = closest_point_on_triangle(q, a, b, cc);
-      aface[k] = f;
-    }
-    aval.resize(active.size());
-    agrad.resize(active.size());
-    ex.evaluate(apos, aface, aval, agrad);
-    std::vector<uint32_t> next;
-    for (size_t k = 0; k < active.size(); ++k) {
-      uint32_t i = active[k];
-      double sv = aval[k] - c;
-      if (std::isfinite(sv) && (std::abs(sv) < std::abs(s[i]) || sv == 0)) {
-        pos[i] = apos[k];
-        s[i] = sv;
-        g[i] = agrad[k];
-        step[i] = 1.0;
-        // Near a vanishing gradient a tiny |f - c| can still be far from the
-        // curve, so the first-order distance must be small too.
-        double gn = norm(g[i]);
-        bool far = gn > 0 && std::abs(sv) > ex.distance_target * gn;
-        if (std::abs(sv) > target || far) next.push_back(i);
-      } else {
-        step[i] *= 0.5;
-        if (step[i] > 1e-8) next.push_back(i);
+    const size_t na = active.size();
+    apos.resize(na), aface.resize(na), aval.resize(na), agrad.resize(na), again.resize(na);
+    for_batches(na, [&](size_t b, size_t e) {
+      for (size_t k = b; k < e; ++k) {
+        uint32_t i = active[k];
+        const uint32_t f = faces[i];
+        Vec3 a = ex.mesh.vertex(ex.mesh.corner(f, 0)), bb = ex.mesh.vertex(ex.mesh.corner(f, 1)),
+             cc = ex.mesh.vertex(ex.mesh.corner(f, 2));
+        const Vec3 nrm = normal[i];
+        Vec3 t = g[i] - dot(g[i], nrm) * nrm;
+        double t2 = norm2(t);
+        Vec3 q = pos[i];
+        if (t2 > 0 && std::isfinite(t2)) q = pos[i] - (step[i] * s[i] / t2) * t;
+        apos[k] = closest_point_on_triangle(q, a, bb, cc);
+        aface[k] = f;
       }
-    }
-    active.swap(next);
+      evaluate_in(b, e, apos, aface, aval, agrad);
+      for (size_t k = b; k < e; ++k) {
+        uint32_t i = active[k];
+        double sv = aval[k] - c;
+        if (std::isfinite(sv) && (std::abs(sv) < std::abs(s[i]) || sv == 0)) {
+          pos[i] = apos[k];
+          s[i] = sv;
+          g[i] = agrad[k];
+          step[i] = 1.0;
+          // Near a vanishing gradient a tiny |f - c| can still be far from the
+          // curve, so the first-order distance must be small too.
+          double gn = norm(g[i]);
+          bool far = gn > 0 && std::abs(sv) > ex.distance_target * gn;
+          again[k] = std::abs(sv) > target || far;
+        } else {
+          step[i] *= 0.5;
+          again[k] = step[i] > 1e-8;
+        }
+      }
+    });
+    size_t kept = 0;
+    for (size_t k = 0; k < na; ++k)
+      if (again[k]) active[kept++] = active[k];
+    active.resize(kept);
   }
   size_t missed = 0;
   for (size_t i = 0; i < n; ++i) {
@@ -879,7 +908,7 @@ IsoCrossings find_crossings(Extraction& ex, double c) {
       }
       vals.resize(active.size());
       grads.resize(active.size());
-      ex.evaluate(pts, faces, vals, grads);
+      ex.evaluate(pts, faces, vals, grads, kPointChunk);
       std::vector<uint32_t> next;
       for (size_t k = 0; k < active.size(); ++k) {
         uint32_t i = active[k];
@@ -1582,8 +1611,10 @@ size_t refine_pieces(Extraction& ex, std::vector<CurvePiece>& pieces,
   size_t missed = refine_points(ex, pts, c);
   size_t k = 0;
   for (CurvePiece& p : pieces)
-    if (p.face != kNone) {
+    if (p.face != kNone)
       for (Vec3& q : p.interior) q = pts[k++].p;
+  for (CurvePiece& p : pieces)
+    if (p.face != kNone) {
       clean_piece(ex.mesh, crossings, p);
       remove_fold_backs(crossings, p);
     }
@@ -1759,7 +1790,7 @@ size_t place_singular_points(Extraction& ex, std::vector<CurvePiece>& pieces,
   }
   std::vector<double> vals(pts.size());
   std::vector<Vec3> grads(pts.size());
-  ex.evaluate(pts, faces, vals, grads);
+  ex.evaluate(pts, faces, vals, grads, kPointChunk);
 
   struct Candidate {
     uint32_t piece, segment;
