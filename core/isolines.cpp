@@ -2169,14 +2169,22 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     IsoCrossings cr = find_crossings(ex, c);
     st.seconds.crossings += seconds_since(t0);
 
-    // Candidate faces: both signs among the boundary samples.
+    // Candidate faces: both signs among the boundary samples. Each chunk
+    // lists its faces by kind, in order; the lists join in chunk order.
     t0 = Clock::now();
-    std::vector<uint8_t> kind(mesh.num_faces(), 0);  // 1 candidate, 2 entirely at c, 3 probe
+    struct FaceKinds {
+      std::vector<uint32_t> crossed;  // both signs
+      std::vector<uint32_t> probe;    // one sign, may hide a loop
+      size_t at_isovalue = 0;         // entirely at c
+    };
+    constexpr size_t kKindChunk = 1024;
+    std::vector<FaceKinds> kinds((mesh.num_faces() + kKindChunk - 1) / kKindChunk);
     const bool search_loops = opts.method == IsolineMethod::power && opts.find_hidden_components;
     const double ztol = opts.zero_tolerance;
     parallel_for(
         mesh.num_faces(),
         [&](size_t b, size_t e) {
+          FaceKinds& kf = kinds[b / kKindChunk];
           for (size_t f = b; f < e; ++f) {
             if (ex.et.degenerate[f] || (!face_nan.empty() && face_nan[f]) || !ex.face_in_range(f))
               continue;
@@ -2195,10 +2203,17 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
               int sg = sign_of(plm_interior[f * plm_per_face + q] - c, ztol);
               pos |= sg > 0, neg |= sg < 0;
             }
-            kind[f] = pos && neg ? 1 : (!pos && !neg ? 2 : 0);
-            if (kind[f] != 0 || !search_loops) continue;
+            if (pos && neg) {
+              kf.crossed.push_back(static_cast<uint32_t>(f));
+              continue;
+            }
+            if (!pos && !neg) {
+              ++kf.at_isovalue;
+              continue;
+            }
+            if (!search_loops) continue;
             // Faces whose boundary has one sign but whose interval range
-            // holds c may hide a loop: they are searched (kind 3) unless this
+            // holds c may hide a loop: they are searched (probe) unless this
             // Lipschitz prefilter rules them out: f cannot reach c inside the
             // face if every corner is farther from c than
             // reach * edge * |grad f|.
@@ -2214,14 +2229,17 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
               }
               if (gap > opts.hidden_search_reach * std::sqrt(edge2) * std::sqrt(slope2)) continue;
             }
-            kind[f] = 3;
+            kf.probe.push_back(static_cast<uint32_t>(f));
           }
         },
-        ParallelOptions{opts.pool, opts.threads, 1024, opts.cancel});
-    std::vector<uint32_t> probe;
-    if (search_loops)
-      for (size_t f = ex.face_begin; f < ex.face_end; ++f)
-        if (kind[f] == 3) probe.push_back(static_cast<uint32_t>(f));
+        ParallelOptions{opts.pool, opts.threads, kKindChunk, opts.cancel});
+    std::vector<uint32_t> crossed, probe;
+    for (const FaceKinds& kf : kinds) {
+      crossed.insert(crossed.end(), kf.crossed.begin(), kf.crossed.end());
+      probe.insert(probe.end(), kf.probe.begin(), kf.probe.end());
+      st.faces_at_isovalue += kf.at_isovalue;
+    }
+    kinds.clear();
     std::vector<std::vector<HiddenSite>> probe_sites(probe.size());
     std::vector<uint8_t> probe_unresolved(probe.size(), 0);
     parallel_for(
@@ -2264,21 +2282,21 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
           }
         },
         ParallelOptions{opts.pool, opts.threads, 16, opts.cancel});
+    // Crossed faces and faces with a hidden loop, in face order.
     std::vector<uint32_t> cand;
     std::vector<int32_t> cand_probe;  // index into probe_sites, or -1
-    {
-      size_t pi = 0;
-      for (size_t f = 0; f < mesh.num_faces(); ++f) {
-        while (pi < probe.size() && probe[pi] < f) ++pi;
-        bool hidden = pi < probe.size() && probe[pi] == f && !probe_sites[pi].empty();
-        if (kind[f] == 1 || hidden) {
-          cand.push_back(static_cast<uint32_t>(f));
-          cand_probe.push_back(hidden ? static_cast<int32_t>(pi) : -1);
-        }
-        if (kind[f] == 2) ++st.faces_at_isovalue;
+    for (size_t ci = 0, pi = 0; ci < crossed.size() || pi < probe.size();) {
+      if (pi < probe.size() && probe_sites[pi].empty()) {
+        ++pi;
+      } else if (pi == probe.size() || (ci < crossed.size() && crossed[ci] < probe[pi])) {
+        cand.push_back(crossed[ci++]);
+        cand_probe.push_back(-1);
+      } else {
+        cand.push_back(probe[pi]);
+        cand_probe.push_back(static_cast<int32_t>(pi++));
       }
-      for (uint8_t u : probe_unresolved) st.unresolved_regions += u;
     }
+    for (uint8_t u : probe_unresolved) st.unresolved_regions += u;
     std::vector<FaceResult> face_results(cand.size());
     ex.report(IsolinePhase::power_diagram, 0, cand.size());
     parallel_for(
