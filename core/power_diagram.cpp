@@ -95,7 +95,8 @@ struct PowerWorkspace::Scratch {
   FlatTriangulation tri;
   std::vector<uint32_t> hull_next, hull_face;   // convex_triangulation
   std::vector<std::pair<uint32_t, int>> stack;  // convex_triangulation
-  std::vector<HullEdge> hull;                   // walk_chains
+  std::vector<HullEdge> hull, hull_found;       // walk_chains
+  std::vector<uint32_t> hull_at;                // walk_chains
   std::vector<uint8_t> visited;                 // walk_chains
 };
 
@@ -262,16 +263,28 @@ void walk_chains(std::span<const PowerSite> sites, PowerWorkspace::Scratch& ws, 
   }
 
   // Hull edges in ccw order from boundary index 0; open chains start at
-  // those going from + to -, in that order.
-  std::vector<HullEdge>& hull = ws.hull;
-  hull.clear();
+  // those going from + to -, in that order. A hull vertex starts one hull
+  // edge, so placing the edges at their first boundary index sorts them. An
+  // interior site on the hull (boundary sites hidden) has none: its edges go
+  // last, and the caller does not use such a diagram.
+  std::vector<HullEdge>& found = ws.hull_found;
+  found.clear();
   for (uint32_t f = 0; f < nf; ++f)
     for (int i = 0; i < 3; ++i)
       if (tri.neighbor[3 * f + i] == kNoNeighbor) {
         auto [a, b] = hull_pair(f, i);
-        hull.push_back({a, b, f, i});
+        found.push_back({a, b, f, i});
       }
-  std::sort(hull.begin(), hull.end(), [](const HullEdge& x, const HullEdge& y) { return x.first < y.first; });
+  std::vector<uint32_t>& at = ws.hull_at;
+  at.assign(sites.size(), kNoNeighbor);
+  for (uint32_t k = 0; k < found.size(); ++k)
+    if (found[k].first < at.size()) at[found[k].first] = k;
+  std::vector<HullEdge>& hull = ws.hull;
+  hull.clear();
+  for (uint32_t k : at)
+    if (k != kNoNeighbor) hull.push_back(found[k]);
+  for (const HullEdge& h : found)
+    if (h.first >= at.size()) hull.push_back(h);
   out.hull_edges.reserve(hull.size());
   for (const HullEdge& h : hull) out.hull_edges.emplace_back(h.first, h.second);
 
