@@ -1375,6 +1375,7 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
       last = fr.to2d(cr.crossings[p.begin].position);
       have_last = true;
     }
+    p.interior.reserve(pts.size());
     for (Vec2 q : pts) {
       if (!inside_triangle_2d(q, t0, t1, t2, 1e-9)) continue;
       if (have_last && norm(q - last) < min_spacing) continue;
@@ -1554,20 +1555,21 @@ void clean_piece(const TriangleMesh& mesh, const std::vector<Crossing>& crossing
   const Vec2 t0 = fr.to2d(fr.corners[0]), t1 = fr.to2d(fr.corners[1]), t2 = fr.to2d(fr.corners[2]);
   const double h = std::max({norm(t1 - t0), norm(t2 - t1), norm(t0 - t2)});
   const double min_gap = 1e-6 * h;
-  std::vector<Vec3> kept;
-  kept.reserve(p.interior.size());
+  std::vector<Vec3>& pts = p.interior;  // filtered in place
+  size_t kept = 0;
   bool has_prev = p.begin != kNone;
   Vec3 prev = has_prev ? crossings[p.begin].position : Vec3{};
-  for (Vec3 q : p.interior) {
+  for (size_t i = 0; i < pts.size(); ++i) {
+    const Vec3 q = pts[i];
     if (!inside_triangle_2d(fr.to2d(q), t0, t1, t2, 1e-9)) continue;
     if (has_prev && norm(q - prev) <= min_gap) continue;
-    kept.push_back(q);
+    pts[kept++] = q;
     prev = q;
     has_prev = true;
   }
   if (p.end != kNone)
-    while (!kept.empty() && norm(kept.back() - crossings[p.end].position) <= min_gap) kept.pop_back();
-  p.interior.swap(kept);
+    while (kept > 0 && norm(pts[kept - 1] - crossings[p.end].position) <= min_gap) --kept;
+  pts.resize(kept);
 }
 
 // Refinement moves each point on its own, so two neighbours can swap their
@@ -1577,27 +1579,27 @@ void clean_piece(const TriangleMesh& mesh, const std::vector<Crossing>& crossing
 // segments point against each other) is dropped, until none is left.
 void remove_fold_backs(const std::vector<Crossing>& crossings, CurvePiece& p) {
   const bool open = p.begin != kNone;
-  for (bool changed = true; changed && p.interior.size() >= 1;) {
+  std::vector<Vec3>& pts = p.interior;  // filtered in place: the write index trails i
+  for (bool changed = true; changed && pts.size() >= 1;) {
     changed = false;
-    std::vector<Vec3> kept;
-    kept.reserve(p.interior.size());
-    const size_t n = p.interior.size();
+    size_t kept = 0;
+    const size_t n = pts.size();
     for (size_t i = 0; i < n; ++i) {
-      const bool first = kept.empty(), last = i + 1 == n;
+      const bool first = kept == 0, last = i + 1 == n;
+      const Vec3 q = pts[i];
       if ((first || last) && !open) {  // a closed loop keeps its ends
-        kept.push_back(p.interior[i]);
+        pts[kept++] = q;
         continue;
       }
-      const Vec3 before = first ? crossings[p.begin].position : kept.back();
-      const Vec3 after = last ? crossings[p.end].position : p.interior[i + 1];
-      const Vec3 q = p.interior[i];
+      const Vec3 before = first ? crossings[p.begin].position : pts[kept - 1];
+      const Vec3 after = last ? crossings[p.end].position : pts[i + 1];
       if (dot(q - before, after - q) < 0) {
         changed = true;
         continue;
       }
-      kept.push_back(q);
+      pts[kept++] = q;
     }
-    p.interior.swap(kept);
+    pts.resize(kept);
   }
 }
 
@@ -1781,10 +1783,10 @@ size_t place_singular_points(Extraction& ex, std::vector<CurvePiece>& pieces,
   for (size_t pi = 0; pi < pieces.size(); ++pi) {
     const CurvePiece& p = pieces[pi];
     if (p.face != kNone && p.begin != kNone) {
-      for (Vec3 q : piece_points(p, crossings)) {
-        pts.push_back(q);
-        faces.push_back(p.face);
-      }
+      pts.push_back(crossings[p.begin].position);
+      pts.insert(pts.end(), p.interior.begin(), p.interior.end());
+      pts.push_back(crossings[p.end].position);
+      faces.resize(pts.size(), p.face);
     }
     first[pi + 1] = pts.size();
   }
