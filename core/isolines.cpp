@@ -959,7 +959,7 @@ struct FaceWork {
   std::vector<uint32_t> item_gap;   // gap of each item (last site at or before)
   std::vector<Event> events;
   std::vector<int32_t> gap_event;   // event index per gap or -1
-  // Scratch, kept across the faces of a chunk.
+  // Scratch, kept across faces.
   std::vector<uint32_t> candidate;  // build_boundary: crossing item per gap
   std::vector<Vec2> pos2;
   std::vector<double> radius, site_dd;
@@ -2304,7 +2304,10 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     parallel_for(
         cand.size(),
         [&](size_t b, size_t e) {
-          FaceWork w;
+          // Per thread, kept across chunks and jobs (a chunk's first faces
+          // would otherwise allocate all of it again): it only grows to the
+          // largest face's boundary. No chunk runs inside another.
+          thread_local FaceWork w;
           for (size_t i = b; i < e; ++i) {
             uint32_t f = cand[i];
             if (opts.method == IsolineMethod::plm) {
