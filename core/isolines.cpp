@@ -962,7 +962,7 @@ struct FaceWork {
   // Scratch, kept across faces.
   std::vector<uint32_t> candidate;  // build_boundary: crossing item per gap
   std::vector<Vec2> pos2;
-  std::vector<double> radius, site_dd;
+  std::vector<double> radius, site_dd, site_gt;
   struct SignSites {
     std::vector<double> x, y, s;  // 2D position and |f - c| of the sites of one sign
   } sign_sites[2];
@@ -1089,6 +1089,15 @@ void site_radii(const Extraction& ex, const FaceFrame& fr, FaceWork& w, double c
     sd.s.push_back(std::abs(ex.value(it.sample) - c));
   }
   radius.resize(m);
+  // The tangential gradient norms first, in a loop of their own: the
+  // gradients are spread over three edges' samples, and their cache misses
+  // then overlap instead of waiting behind the search below.
+  std::vector<double>& gt = w.site_gt;
+  gt.resize(m);
+  for (size_t i = 0; i < m; ++i)
+    gt[i] = norm(fr.tangential(ex.grad(w.items[w.site_item[i]].sample)));
+  std::vector<double>& dd = w.site_dd;
+  dd.resize(std::max(side[0].x.size(), side[1].x.size()));
   size_t next[2] = {0, 0};
   for (size_t i = 0; i < m; ++i) {
     const BoundaryItem& it = w.items[w.site_item[i]];
@@ -1099,8 +1108,6 @@ void site_radii(const Extraction& ex, const FaceFrame& fr, FaceWork& w, double c
     // distance from above (the first of equally near ones, as in site order).
     // Two passes: a branch-free minimum, then its first index.
     const size_t no = opp.x.size();
-    std::vector<double>& dd = w.site_dd;
-    dd.resize(no);
     double d_opp = INFINITY, s_opp = 0;
     const double x = pos2[i].x, y = pos2[i].y;
     for (size_t j = 0; j < no; ++j) {
@@ -1114,9 +1121,8 @@ void site_radii(const Extraction& ex, const FaceFrame& fr, FaceWork& w, double c
         break;
       }
     d_opp = std::sqrt(d_opp);
-    double gt = norm(fr.tangential(ex.grad(it.sample)));
-    double r = s / gt;
-    if (!std::isfinite(r) || !(gt > 0)) {
+    double r = s / gt[i];
+    if (!std::isfinite(r) || !(gt[i] > 0)) {
       // Vanishing gradient: secant estimate toward the nearest opposite site.
       r = std::isfinite(d_opp) ? d_opp * s / (s + s_opp) : 0;
     }
