@@ -857,30 +857,40 @@ IsoCrossings find_crossings(Extraction& ex, double c) {
       out.crossings.push_back(cr);
     }
   }
-  // Brackets between consecutive nonzero samples of opposite sign.
+  // Brackets between consecutive nonzero samples of opposite sign, listed
+  // per chunk of edges and joined in edge order.
+  constexpr size_t kEdgeChunk = 4096;
+  std::vector<std::vector<Bracket>> chunk_brackets((ne + kEdgeChunk - 1) / kEdgeChunk);
+  parallel_for(
+      ne,
+      [&](size_t b, size_t end) {
+        std::vector<Bracket>& out_b = chunk_brackets[b / kEdgeChunk];
+        for (size_t e = b; e < end; ++e) {
+          if (ex.edge_nan(static_cast<uint32_t>(e)) || !ex.edge_ok(e)) continue;
+          // An edge left without samples has no isovalue in its range, so no
+          // sign change (vertices at c are crossings of their own, above).
+          if (ex.per_edge > 0 && ex.edge_sample_count(static_cast<uint32_t>(e)) == 0) continue;
+          const Edge ed = ex.edge(e);
+          double last_t = 0, last_s = 0;
+          int last_sign = 0;
+          auto visit = [&](double t, double s) {
+            int sg = sign_of(s, ztol);
+            if (sg == 0) return;
+            if (last_sign != 0 && sg != last_sign) {
+              out_b.push_back({static_cast<uint32_t>(e), last_t, t, last_s, s});
+            }
+            last_t = t, last_s = s, last_sign = sg;
+          };
+          visit(0.0, ex.value(ed.v0) - c);
+          const uint32_t edge = static_cast<uint32_t>(e);
+          for (int j = 0; j < ex.edge_sample_count(edge); ++j)
+            visit(ex.sample_t(edge, j), ex.value(ex.edge_sample(edge, j)) - c);
+          visit(1.0, ex.value(ed.v1) - c);
+        }
+      },
+      ParallelOptions{ex.par.pool, ex.par.max_threads, kEdgeChunk, ex.par.cancel});
   std::vector<Bracket> brackets;
-  for (size_t e = 0; e < ne; ++e) {
-    if (ex.edge_nan(static_cast<uint32_t>(e)) || !ex.edge_ok(e)) continue;
-    // An edge left without samples has no isovalue in its range, so no sign
-    // change (vertices at c are crossings of their own, above).
-    if (ex.per_edge > 0 && ex.edge_sample_count(static_cast<uint32_t>(e)) == 0) continue;
-    const Edge ed = ex.edge(e);
-    double last_t = 0, last_s = 0;
-    int last_sign = 0;
-    auto visit = [&](double t, double s) {
-      int sg = sign_of(s, ztol);
-      if (sg == 0) return;
-      if (last_sign != 0 && sg != last_sign) {
-        brackets.push_back({static_cast<uint32_t>(e), last_t, t, last_s, s});
-      }
-      last_t = t, last_s = s, last_sign = sg;
-    };
-    visit(0.0, ex.value(ed.v0) - c);
-    const uint32_t edge = static_cast<uint32_t>(e);
-    for (int j = 0; j < ex.edge_sample_count(edge); ++j)
-      visit(ex.sample_t(edge, j), ex.value(ex.edge_sample(edge, j)) - c);
-    visit(1.0, ex.value(ed.v1) - c);
-  }
+  for (const std::vector<Bracket>& cb : chunk_brackets) brackets.insert(brackets.end(), cb.begin(), cb.end());
 
   const size_t nb = brackets.size();
   std::vector<double> t(nb);
