@@ -93,8 +93,6 @@ struct HullEdge {
 struct PowerWorkspace::Scratch {
   std::vector<Rt::Weighted_point> wp;
   FlatTriangulation tri;
-  std::vector<uint32_t> hull_next, hull_face;   // convex_triangulation
-  std::vector<std::pair<uint32_t, int>> stack;  // convex_triangulation
   std::vector<HullEdge> hull, hull_found;       // walk_chains
   std::vector<uint32_t> hull_at;                // walk_chains
   std::vector<uint8_t> visited;                 // walk_chains
@@ -118,106 +116,6 @@ void flatten(Rt& rt, FlatTriangulation& tri) {
       Face_handle g = f->neighbor(i);
       tri.neighbor.push_back(rt.is_infinite(g) ? kNoNeighbor : g->info());
     }
-}
-
-// CGAL's predicates on weighted points, power_test with its symbolic
-// perturbation among them; a triangulation without vertices provides them.
-const Rt& predicates() {
-  static const Rt rt;
-  return rt;
-}
-
-// The regular triangulation of sites in strictly convex position, given in
-// ccw order, without CGAL's dynamic structures: every site is a vertex (an
-// extreme point is never hidden), each site inserted lies outside the hull
-// of those before it and sees one hull edge, and Lawson flips with CGAL's
-// perturbed power test leave the unique triangulation CGAL builds too.
-// False if the sites are not strictly convex.
-bool convex_triangulation(PowerWorkspace::Scratch& ws) {
-  const std::span<const Rt::Weighted_point> wp = ws.wp;
-  FlatTriangulation& tri = ws.tri;
-  const uint32_t n = static_cast<uint32_t>(wp.size());
-  if (n < 3) return false;
-  const Rt& pr = predicates();
-  for (uint32_t i = 0; i < n; ++i)
-    if (pr.orientation(wp[i], wp[(i + 1) % n], wp[(i + 2) % n]) != CGAL::LEFT_TURN) return false;
-  tri.vertex.clear(), tri.neighbor.clear();
-  // hull_next[u]: the next inserted site ccw; hull_face[u]: the face whose
-  // edge u -> hull_next[u] is on the hull.
-  std::vector<uint32_t>& hull_next = ws.hull_next;
-  std::vector<uint32_t>& hull_face = ws.hull_face;
-  hull_next.resize(n), hull_face.resize(n);
-  auto at = [&](uint32_t f, uint32_t v) {
-    const uint32_t* fv = &tri.vertex[3 * f];
-    return fv[0] == v ? 0 : fv[1] == v ? 1 : 2;
-  };
-  // Corners (a, b, c) and neighbors (na, nb, nc) of face f.
-  auto set_face = [&](uint32_t f, uint32_t a, uint32_t b, uint32_t c, uint32_t na, uint32_t nb,
-                      uint32_t nc) {
-    uint32_t* v = &tri.vertex[3 * f];
-    uint32_t* n = &tri.neighbor[3 * f];
-    v[0] = a, v[1] = b, v[2] = c;
-    n[0] = na, n[1] = nb, n[2] = nc;
-  };
-  auto add_face = [&](uint32_t a, uint32_t b, uint32_t c) {
-    tri.vertex.resize(tri.vertex.size() + 3), tri.neighbor.resize(tri.neighbor.size() + 3);
-    const uint32_t f = static_cast<uint32_t>(tri.size() - 1);
-    set_face(f, a, b, c, kNoNeighbor, kNoNeighbor, kNoNeighbor);
-    return f;
-  };
-  // Face h's neighbor `from` becomes `to`.
-  auto relink = [&](uint32_t h, uint32_t from, uint32_t to) {
-    if (h == kNoNeighbor) return;
-    for (int t = 0; t < 3; ++t)
-      if (tri.neighbor[3 * h + t] == from) tri.neighbor[3 * h + t] = to;
-  };
-  // Hull edges of face f now point to it.
-  auto claim_hull = [&](uint32_t f) {
-    for (int i = 0; i < 3; ++i)
-      if (tri.neighbor[3 * f + i] == kNoNeighbor) hull_face[tri.vertex[3 * f + ccw(i)]] = f;
-  };
-  // Three spread along the polygon first, as CGAL's insertion order: fewer flips.
-  const uint32_t a = n >= 6 ? n / 3 : 1, b = n >= 6 ? 2 * n / 3 : 2;
-  claim_hull(add_face(0, a, b));
-  hull_next[0] = a, hull_next[a] = b, hull_next[b] = 0;
-  std::vector<std::pair<uint32_t, int>>& stack = ws.stack;  // (face, index of the new site)
-  stack.clear();
-  for (uint32_t k = 1; k < n; ++k) {
-    if (k == a || k == b) continue;
-    const uint32_t prev = k - 1, next = hull_next[prev];
-    const uint32_t f = hull_face[prev];
-    const int i = cw(at(f, prev));  // edge prev -> next is opposite vertex i
-    const uint32_t g = add_face(prev, k, next);
-    tri.neighbor[3 * g + 1] = f;
-    tri.neighbor[3 * f + i] = g;
-    hull_next[prev] = k, hull_next[k] = next;
-    claim_hull(g);
-    stack.emplace_back(g, 1);
-    while (!stack.empty()) {
-      auto [gf, gi] = stack.back();
-      stack.pop_back();
-      const uint32_t nf = tri.neighbor[3 * gf + gi];
-      if (nf == kNoNeighbor) continue;
-      const uint32_t* nv = &tri.vertex[3 * nf];
-      if (pr.power_test(wp[nv[0]], wp[nv[1]], wp[nv[2]], wp[k], true) != CGAL::ON_POSITIVE_SIDE)
-        continue;
-      // Flip the edge x-y between gf = (k, x, y) and nf = (y, x, q) into
-      // gf = (k, x, q) and nf = (k, q, y).
-      const int nj = tri.neighbor[3 * nf] == gf ? 0 : tri.neighbor[3 * nf + 1] == gf ? 1 : 2;
-      const uint32_t x = tri.vertex[3 * gf + ccw(gi)], y = tri.vertex[3 * gf + cw(gi)];
-      const uint32_t q = nv[nj];
-      const uint32_t ea = tri.neighbor[3 * gf + cw(gi)], eb = tri.neighbor[3 * gf + ccw(gi)];
-      const uint32_t ec = tri.neighbor[3 * nf + ccw(nj)], ed = tri.neighbor[3 * nf + cw(nj)];
-      set_face(gf, k, x, q, ec, nf, ea);
-      set_face(nf, k, q, y, ed, eb, gf);
-      relink(ec, nf, gf);
-      relink(eb, gf, nf);
-      claim_hull(gf), claim_hull(nf);
-      stack.emplace_back(gf, 0);
-      stack.emplace_back(nf, 0);
-    }
-  }
-  return true;
 }
 
 // The positive/negative chains of a triangulation of the sites, its hull
@@ -351,10 +249,6 @@ void power_bisector_chains(std::span<const PowerSite> sites, const PowerChainOpt
   uint32_t lead = 0;  // leading boundary sites (power_face lists them first, in ccw order)
   while (lead < sites.size() && sites[lead].boundary_index != PowerSite::kInteriorSite) ++lead;
   const bool interior = lead < sites.size();
-  if (!interior && convex_triangulation(ws)) {
-    walk_chains(sites, ws, false, opts, out);
-    return;
-  }
   Rt rt;
   // Boundary sites come in ccw order around a convex polygon. Three spread
   // along it go first; then each next site lies just outside the hull, by the

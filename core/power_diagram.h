@@ -62,11 +62,9 @@ struct PowerChainOptions {
   bool same_sign_chords = true;  ///< Fill PowerChains::same_sign_chords (skip: saves an edge pass).
 };
 
-/// Builds the 2D power diagram of the sites (the regular triangulation with
-/// CGAL's exact predicates and symbolic perturbation; CGAL
-/// Regular_triangulation_2 when there are interior sites, a direct flip
-/// algorithm when all are on the strictly convex boundary) and returns its
-/// positive/negative chains. The result does not depend on which builds it.
+/// Builds the 2D power diagram of the sites (CGAL Regular_triangulation_2,
+/// exact predicates; its faces are then copied into flat arrays for the
+/// walk) and returns its positive/negative chains.
 /// Boundary sites must be in convex position along the triangle's boundary,
 /// given in counter-clockwise order of boundary_index, before any interior
 /// site (the insertion order relies on it; the result does not).
