@@ -134,14 +134,15 @@ struct Extraction {
   // Samples. Sample id v < nv is vertex v. The Steiner samples of active
   // edges (those of faces whose range holds an isovalue; no other edge is
   // looked at again) follow: per_edge each, in edge order, t = (j + 1) /
-  // (per_edge + 1). Samples the hidden-crossing search adds come last, and
-  // their edges list all their samples in t order (extra_*). Gradients are
+  // (per_edge + 1). Samples the hidden-crossing search adds are appended to
+  // them (room for a few is reserved), and their edges list all their
+  // samples in t order (extra_*). Gradients are
   // kept in single precision: they only set site weights and slopes, never
   // a point's position, and that saves 12 bytes a sample.
   size_t nv = 0;
   int per_edge = 0;
-  std::vector<double> vertex_value, steiner_value, added_value;
-  std::vector<Vec3f> vertex_grad, steiner_grad, added_grad;
+  std::vector<double> vertex_value, steiner_value;
+  std::vector<Vec3f> vertex_grad, steiner_grad;
   std::vector<uint64_t> active_bits;    // bit e: edge e is active
   std::vector<uint32_t> active_before;  // active edges before each word of active_bits
   std::vector<uint32_t> extra_edges;    // edges with added samples, increasing
@@ -179,16 +180,8 @@ struct Extraction {
     return !nan_edges.empty() && std::binary_search(nan_edges.begin(), nan_edges.end(), e);
   }
 
-  double value(uint32_t id) const {
-    if (id < nv) return vertex_value[id];
-    id -= static_cast<uint32_t>(nv);
-    return id < steiner_value.size() ? steiner_value[id] : added_value[id - steiner_value.size()];
-  }
-  Vec3 grad(uint32_t id) const {
-    if (id < nv) return to_vec3(vertex_grad[id]);
-    id -= static_cast<uint32_t>(nv);
-    return to_vec3(id < steiner_grad.size() ? steiner_grad[id] : added_grad[id - steiner_grad.size()]);
-  }
+  double value(uint32_t id) const { return id < nv ? vertex_value[id] : steiner_value[id - nv]; }
+  Vec3 grad(uint32_t id) const { return to_vec3(id < nv ? vertex_grad[id] : steiner_grad[id - nv]); }
   bool edge_active(size_t e) const { return active_bits[e / 64] >> (e % 64) & 1; }
   // Active edges before edge e.
   uint32_t active_rank(size_t e) const {
@@ -201,25 +194,37 @@ struct Extraction {
     auto it = std::lower_bound(extra_edges.begin(), extra_edges.end(), e);
     return it != extra_edges.end() && *it == e ? static_cast<int>(it - extra_edges.begin()) : -1;
   }
-  int edge_sample_count(uint32_t e) const {
-    if (e == kNone) return 0;  // a face edge without samples (see face_edge)
-    const int x = extra_index(e);
-    if (x >= 0) return static_cast<int>(extra_offset[x + 1] - extra_offset[x]);
-    return edge_active(e) ? per_edge : 0;
+  // Edge e's interior samples in increasing t: looked up once per edge.
+  struct EdgeSamples {
+    uint32_t first = 0;             // uniform samples: ids first, first + 1, ...
+    int count = 0;
+    const uint32_t* ids = nullptr;  // an edge with added samples: their ids
+    const double* t = nullptr;      // and parameters
+    int per_edge = 0;
+    uint32_t id(int j) const { return ids ? ids[j] : first + j; }
+    double param(int j) const { return t ? t[j] : double(j + 1) / double(per_edge + 1); }
+  };
+  EdgeSamples samples(uint32_t e) const {
+    EdgeSamples s;
+    s.per_edge = per_edge;
+    if (e == kNone) return s;  // a face edge without samples (see face_edge)
+    if (const int x = extra_index(e); x >= 0) {
+      s.count = static_cast<int>(extra_offset[x + 1] - extra_offset[x]);
+      s.ids = &extra_ids[extra_offset[x]];
+      s.t = &extra_t[extra_offset[x]];
+    } else if (edge_active(e)) {
+      s.count = per_edge;
+      s.first = static_cast<uint32_t>(nv + size_t{active_rank(e)} * per_edge);
+    }
+    return s;
   }
-  uint32_t edge_sample(uint32_t e, int j) const {
-    const int x = extra_index(e);
-    if (x >= 0) return extra_ids[extra_offset[x] + j];
-    return static_cast<uint32_t>(nv + size_t{active_rank(e)} * per_edge + j);
-  }
-  double sample_t(uint32_t e, int j) const {
-    const int x = extra_index(e);
-    return x >= 0 ? extra_t[extra_offset[x] + j] : uniform_t(j);
-  }
+  int edge_sample_count(uint32_t e) const { return samples(e).count; }
+  uint32_t edge_sample(uint32_t e, int j) const { return samples(e).id(j); }
+  double sample_t(uint32_t e, int j) const { return samples(e).param(j); }
   double uniform_t(int j) const { return double(j + 1) / double(per_edge + 1); }
   void release_samples() {
-    for (auto* v : {&vertex_value, &steiner_value, &added_value}) std::vector<double>().swap(*v);
-    for (auto* g : {&vertex_grad, &steiner_grad, &added_grad}) std::vector<Vec3f>().swap(*g);
+    for (auto* v : {&vertex_value, &steiner_value}) std::vector<double>().swap(*v);
+    for (auto* g : {&vertex_grad, &steiner_grad}) std::vector<Vec3f>().swap(*g);
     for (auto* u : {&active_before, &extra_edges, &extra_offset, &extra_ids}) std::vector<uint32_t>().swap(*u);
     for (auto* u : {&face_before, &active_faces, &active_face_edges, &nan_edges})
       std::vector<uint32_t>().swap(*u);
@@ -531,18 +536,20 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
             std::vector<Vec3> pts, grads;
             std::vector<uint32_t> faces;
             std::vector<double> vals;
+            std::vector<Edge> edges;  // the chunk's, read from the mesh once
           };
           thread_local Buffers buf;
           const size_t m = (e - b) * n;
           if (buf.pts.size() < m) {
             buf.pts.resize(m), buf.grads.resize(m), buf.faces.resize(m), buf.vals.resize(m);
           }
+          if (buf.edges.size() < e - b) buf.edges.resize(e - b);
           std::span<Vec3> pts(buf.pts.data(), m), grads(buf.grads.data(), m);
           std::span<uint32_t> faces(buf.faces.data(), m);
           std::span<double> vals(buf.vals.data(), m);
           size_t used = 0;
           for (size_t ed = b; ed < e; ++ed) {
-            const Edge edg = ex.edge(ed);
+            const Edge edg = buf.edges[ed - b] = ex.edge(ed);
             const Vec3 a = ex.mesh.vertex(edg.v0), c1 = ex.mesh.vertex(edg.v1);
             const uint32_t face = ex.edge_face(ed);
             for (int j = 0; j < n; ++j) {
@@ -581,18 +588,19 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
             if (!ex.edge_ok(ed)) {  // outside the shard: never active
               continue;
             }
-            const Edge edg = ex.edge(ed);
+            const Edge edg = buf.edges[ed - b];
             const Vec3 dir = ex.mesh.vertex(edg.v1) - ex.mesh.vertex(edg.v0);
             const double h = 1.0 / (n + 1);
-            double l = std::min(ex.value(edg.v0), ex.value(edg.v1));
-            double u = std::max(ex.value(edg.v0), ex.value(edg.v1));
+            const double f0 = ex.vertex_value[edg.v0], f1 = ex.vertex_value[edg.v1];
+            double l = std::min(f0, f1), u = std::max(f0, f1);
             // Both ends explicitly: min and max pass a NaN second argument over.
-            bool nan_edge = !std::isfinite(ex.value(edg.v0)) || !std::isfinite(ex.value(edg.v1));
-            double fa = ex.value(edg.v0), da = dot(ex.grad(edg.v0), dir) * h;
+            bool nan_edge = !std::isfinite(f0) || !std::isfinite(f1);
+            double fa = f0, da = dot(to_vec3(ex.vertex_grad[edg.v0]), dir) * h;
+            const double d1 = dot(to_vec3(ex.vertex_grad[edg.v1]), dir) * h;
             for (int j = 0; j <= n; ++j) {
               const size_t id = (ed - b) * n + j;
-              double fb = j < n ? vals[id] : ex.value(edg.v1);
-              double db = (j < n ? dot(grads[id], dir) : dot(ex.grad(edg.v1), dir)) * h;
+              double fb = j < n ? vals[id] : f1;
+              double db = j < n ? dot(grads[id], dir) * h : d1;
               if (j < n && !std::isfinite(fb)) {
                 ++bad;
                 nan_edge = true;
@@ -664,6 +672,10 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
 
   // Pass 2: the active edges' samples again, kept.
   const size_t kept = size_t{ex.active_before.back()} * n;
+  // Room for the hidden-crossing samples, so that adding them rarely moves
+  // the arrays.
+  ex.steiner_value.reserve(kept + kept / 256 + 64);
+  ex.steiner_grad.reserve(kept + kept / 256 + 64);
   ex.steiner_value.resize(kept);
   ex.steiner_grad.resize(kept);
   parallel_for(
@@ -711,8 +723,13 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
     };
     std::vector<Candidate> cands;
     for (uint32_t e = 0; e < ne; ++e) {
+      // Inactive edges have no isovalue in their range: skip them a word at a time.
+      if (ex.per_edge > 0 && e % 64 == 0 && ex.active_bits[e / 64] == 0) {
+        e += 63;
+        continue;
+      }
       const int n = ex.edge_sample_count(e);
-      if (n == 0 && ex.per_edge > 0) continue;  // inactive: no isovalue in its range
+      if (n == 0 && ex.per_edge > 0) continue;
       if (!ex.edge_ok(e)) continue;
       const Edge ed = ex.edge(e);
       const Vec3 dir = ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0);
@@ -808,10 +825,10 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
       auto emit_candidates_after = [&](int after) {
         for (; ci < cands.size() && cands[ci].edge == e && cands[ci].after == after; ++ci) {
           if (!cands[ci].done) continue;
-          new_ids.push_back(static_cast<uint32_t>(ex.nv + ex.steiner_value.size() + ex.added_value.size()));
+          new_ids.push_back(static_cast<uint32_t>(ex.nv + ex.steiner_value.size()));
           new_t.push_back(cands[ci].t);
-          ex.added_value.push_back(vals[ci]);
-          ex.added_grad.push_back(to_vec3f(grads[ci]));
+          ex.steiner_value.push_back(vals[ci]);
+          ex.steiner_grad.push_back(to_vec3f(grads[ci]));
           ++added_total;
         }
       };
@@ -883,8 +900,8 @@ IsoCrossings find_crossings(Extraction& ex, double c) {
           };
           visit(0.0, ex.value(ed.v0) - c);
           const uint32_t edge = static_cast<uint32_t>(e);
-          for (int j = 0; j < ex.edge_sample_count(edge); ++j)
-            visit(ex.sample_t(edge, j), ex.value(ex.edge_sample(edge, j)) - c);
+          const Extraction::EdgeSamples es = ex.samples(edge);
+          for (int j = 0; j < es.count; ++j) visit(es.param(j), ex.steiner_value[es.id(j) - ex.nv] - c);
           visit(1.0, ex.value(ed.v1) - c);
         }
       },
@@ -1001,7 +1018,8 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
     bool rev = ex.et.reversed(ex.mesh, f, k);
     const std::pair<uint32_t, uint32_t> crossed = cr.edge_crossings(e);
     const uint32_t c0 = crossed.first, c1 = crossed.second;
-    const int n = ex.edge_sample_count(e);
+    const Extraction::EdgeSamples es = ex.samples(e);
+    const int n = es.count;
     // Merge samples and crossings by parameter along the face's direction.
     int j = 0;
     uint32_t ci = 0, nc = c1 - c0;
@@ -1013,15 +1031,15 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
       if (j >= n) take_sample = false;
       else if (ci >= nc) take_sample = true;
       else
-        take_sample = face_t(ex.sample_t(e, sample_at(j))) <=
+        take_sample = face_t(es.param(sample_at(j))) <=
                       face_t(cr.crossings[crossing_at(ci)].t);
       BoundaryItem it;
       if (take_sample) {
         int jj = sample_at(j++);
         it.side = k;
-        it.t = face_t(ex.sample_t(e, jj));
-        it.sample = ex.edge_sample(e, jj);
-        it.pos = ex.edge_point(e, ex.sample_t(e, jj));
+        it.t = face_t(es.param(jj));
+        it.sample = es.id(jj);
+        it.pos = ex.edge_point(e, es.param(jj));
         it.sign = sign_of(ex.value(it.sample) - c, ztol);
       } else {
         it.crossing = crossing_at(ci++);
@@ -1965,6 +1983,7 @@ void enforce_tolerance(Extraction& ex, std::vector<CurvePiece>& pieces,
 void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, uint32_t iso,
                       std::vector<CurvePiece>& out) {
   const double ztol = ex.opts.zero_tolerance;
+  if (cr.vertices_at_c.size() < 2) return;  // an edge at c has both ends at c
   std::vector<uint32_t> at_c;
   for (uint32_t e = 0; e < ex.et.num_edges(); ++e) {
     const Edge ed = ex.edge(e);
@@ -2208,11 +2227,12 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
               continue;
             bool pos = false, neg = false;
             for (int k = 0; k < 3; ++k) {
-              int sg = sign_of(ex.value(mesh.corner(f, k)) - c, ztol);
+              int sg = sign_of(ex.vertex_value[mesh.corner(f, k)] - c, ztol);
               pos |= sg > 0, neg |= sg < 0;
               uint32_t ed = ex.face_edge(f, k);
-              for (int j = 0; j < ex.edge_sample_count(ed); ++j) {
-                sg = sign_of(ex.value(ex.edge_sample(ed, j)) - c, ztol);
+              const Extraction::EdgeSamples es = ex.samples(ed);
+              for (int j = 0; j < es.count; ++j) {
+                sg = sign_of(ex.steiner_value[es.id(j) - ex.nv] - c, ztol);
                 pos |= sg > 0, neg |= sg < 0;
               }
             }
