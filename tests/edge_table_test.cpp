@@ -38,10 +38,9 @@ TriangleMesh fin_mesh() {
   return m;
 }
 
-TEST(EdgeTable, EdgesAreTheUniqueSortedFaceEdgesEachWithItsSmallestFace) {
-  const TriangleMesh m = fin_mesh();
-  const EdgeTable t = build_edge_table(m);
-  EXPECT_EQ(t.num_degenerate, 2u);
+// Every edge is a unique face edge with its smallest face, in (v0, v1)
+// order, and every face edge names its edge.
+void expect_matches_brute_force(const TriangleMesh& m, const EdgeTable& t) {
   const auto expected = brute_force(m, t);
   ASSERT_EQ(t.num_edges(), expected.size());
   const std::vector<Edge> list = t.edge_list(m);
@@ -69,6 +68,34 @@ TEST(EdgeTable, EdgesAreTheUniqueSortedFaceEdgesEachWithItsSmallestFace) {
       EXPECT_EQ(t.edge(m, id).v1, std::max(a, b));
       EXPECT_EQ(t.reversed(m, f, k), a > b);
     }
+}
+
+TEST(EdgeTable, EdgesAreTheUniqueSortedFaceEdgesEachWithItsSmallestFace) {
+  const TriangleMesh m = fin_mesh();
+  const EdgeTable t = build_edge_table(m);
+  EXPECT_EQ(t.num_degenerate, 2u);
+  expect_matches_brute_force(m, t);
+}
+
+TEST(EdgeTable, ShuffledFacesWithDegenerateOnesThroughout) {
+  // The table is built in place from a permutation of the face edges: faces
+  // in no particular order, with degenerate ones among them, exercise its
+  // cycles.
+  TriangleMesh m = fin_mesh();
+  const size_t nf = m.num_faces();
+  std::vector<uint32_t> order(nf);
+  std::iota(order.begin(), order.end(), 0u);
+  for (size_t i = nf - 1; i > 0; --i) std::swap(order[i], order[(i * 7919 + 13) % (i + 1)]);
+  std::vector<uint32_t> tris;
+  for (size_t i = 0; i < nf; ++i) {
+    for (int k = 0; k < 3; ++k) tris.push_back(m.corner(order[i], k));
+    const uint32_t v = m.corner(order[i], 0);
+    if (i % 17 == 5) tris.insert(tris.end(), {v, v, m.corner(order[i], 1)});  // repeated corner
+  }
+  m.triangles = tris;
+  const EdgeTable t = build_edge_table(m);
+  EXPECT_EQ(t.num_degenerate, 2u + (nf + 11) / 17);
+  expect_matches_brute_force(m, t);
 }
 
 TEST(EdgeTable, EdgeFacesOfSomeEdgesAreAllTheirFacesInOrder) {
@@ -99,6 +126,22 @@ TEST(EdgeTable, EdgeFacesOfSomeEdgesAreAllTheirFacesInOrder) {
     EXPECT_EQ(got, by_id[some[i]]) << "edge " << some[i];
   }
   EXPECT_TRUE(edge_faces(t, {}).faces.empty());
+
+  // Over some faces only: the faces of those edges among them.
+  std::vector<uint32_t> subset_faces, subset_edges;
+  for (uint32_t f = 0; f < m.num_faces(); f += 3) {
+    if (t.degenerate[f]) continue;
+    subset_faces.push_back(f);
+    for (int k = 0; k < 3; ++k) subset_edges.push_back(t.face_edges[3 * f + k]);
+  }
+  const EdgeFaces sub = edge_faces(subset_edges, subset_faces, some);
+  for (size_t i = 0; i < some.size(); ++i) {
+    std::vector<uint32_t> want;
+    for (uint32_t f : by_id[some[i]])
+      if (f % 3 == 0) want.push_back(f);
+    std::vector<uint32_t> got(sub.faces.begin() + sub.offsets[i], sub.faces.begin() + sub.offsets[i + 1]);
+    EXPECT_EQ(got, want) << "edge " << some[i];
+  }
 }
 
 }  // namespace
