@@ -136,9 +136,9 @@ struct Extraction {
   // looked at again) follow: per_edge each, in edge order, t = (j + 1) /
   // (per_edge + 1). Samples the hidden-crossing search adds are appended to
   // them (room for a few is reserved), and their edges list all their
-  // samples in t order (extra_*). Gradients are
-  // kept in single precision: they only set site weights and slopes, never
-  // a point's position, and that saves 12 bytes a sample.
+  // samples in t order (extra_*). Gradients are kept in single precision:
+  // they only set site weights and slopes, never a point's position, and
+  // that saves 12 bytes a sample.
   size_t nv = 0;
   int per_edge = 0;
   std::vector<double> vertex_value, steiner_value;
@@ -160,7 +160,7 @@ struct Extraction {
   bool face_in_range(size_t f) const { return f >= face_begin && f < face_end; }
   bool edge_ok(size_t e) const { return edge_in_range.empty() || edge_in_range[e]; }
 
-  // Face edges. After sampling only faces with an active edge keep theirs
+  // Face edges. Once the active edges are known, only faces with one keep theirs
   // (other faces have no samples or crossings on their edges): a bit per
   // face, and three edge ids per such face, instead of 3 F ids.
   std::vector<uint64_t> face_bits, vertex_bits;  // faces with an active edge; vertices in use
@@ -452,9 +452,9 @@ double hermite_turning_point(double fa, double fb, double da, double db, double&
 // its edges contains an isovalue; pass 2 evaluates and stores the samples of
 // the edges of active faces. Inactive edges keep no samples: no isovalue
 // lies within their range, so they carry no crossing.
-// Once the active edges are known: keeps the edges of faces with an active edge only, and a
-// bit per vertex in use instead of vertex_face. PLM samples every edge, so
-// it keeps the whole table.
+// Once the active edges are known: keeps the edges of faces with an active
+// edge only, and a bit per vertex in use instead of vertex_face. PLM samples
+// every edge, so it keeps the whole table.
 void drop_unsampled_face_edges(Extraction& ex) {
   const size_t nf = ex.mesh.num_faces();
   ex.vertex_bits.assign((ex.nv + 63) / 64, 0);
