@@ -225,8 +225,8 @@ struct Extraction {
   void release_samples() {
     for (auto* v : {&vertex_value, &steiner_value}) std::vector<double>().swap(*v);
     for (auto* g : {&vertex_grad, &steiner_grad}) std::vector<Vec3f>().swap(*g);
-    for (auto* u : {&active_before, &extra_edges, &extra_offset, &extra_ids}) std::vector<uint32_t>().swap(*u);
-    for (auto* u : {&face_before, &active_faces, &active_face_edges, &nan_edges})
+    for (auto* u : {&active_before, &extra_edges, &extra_offset, &extra_ids, &face_before,
+                    &active_faces, &active_face_edges, &nan_edges})
       std::vector<uint32_t>().swap(*u);
     for (auto* b : {&active_bits, &face_bits, &vertex_bits}) std::vector<uint64_t>().swap(*b);
     std::vector<double>().swap(extra_t);
