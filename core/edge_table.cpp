@@ -1,9 +1,9 @@
 #include "core/edge_table.h"
 
 #include <algorithm>
-#include <bit>
 #include <string>
 
+#include "core/bits.h"
 #include "core/errors.h"
 
 namespace isoslice {
@@ -70,8 +70,8 @@ EdgeTable build_edge_table(const TriangleMesh& mesh) {
   // Sort every bucket by (larger vertex, face edge); the first entry of each
   // run of equal larger vertices starts an edge and holds its smallest face.
   // Edges are counted first, so edge_corner is allocated once at its size.
-  std::vector<uint64_t> starts((n3 + 63) / 64, 0);  // bit i: entry i starts an edge
-  size_t unique = 0;
+  RankedBits starts;  // entry i starts an edge
+  starts.assign(n3);
   std::vector<uint64_t> keys;
   for (size_t v = 0; v < nv; ++v) {
     const uint32_t begin = bucket_start[v], end = bucket_start[v + 1];
@@ -81,37 +81,31 @@ EdgeTable build_edge_table(const TriangleMesh& mesh) {
     std::sort(keys.begin(), keys.end());
     for (size_t i = 0; i < keys.size(); ++i) {
       entries[begin + i] = static_cast<uint32_t>(keys[i]);
-      if (i == 0 || (keys[i] >> 32) != (keys[i - 1] >> 32)) {
-        starts[(begin + i) / 64] |= uint64_t{1} << ((begin + i) % 64);
-        ++unique;
-      }
+      if (i == 0 || (keys[i] >> 32) != (keys[i - 1] >> 32)) starts.set(begin + i);
     }
   }
   const size_t first_degenerate = bucket_start[nv];
   std::vector<uint32_t>().swap(bucket_start);  // before edge_corner: the build's peak
-  t.edge_corner.reserve(unique);
-  for (size_t i = 0; i < first_degenerate; ++i)
-    if (starts[i / 64] >> (i % 64) & 1) t.edge_corner.push_back(entries[i]);
+  starts.count();
+  t.edge_corner.reserve(starts.members());
+  for (size_t i = starts.next(0); i < first_degenerate; i = starts.next(i + 1))
+    t.edge_corner.push_back(entries[i]);
   // Edge id of entry i: the starts at or before it, less one.
-  std::vector<uint32_t> starts_before(starts.size(), 0);
-  for (size_t w = 1; w < starts.size(); ++w)
-    starts_before[w] = starts_before[w - 1] + static_cast<uint32_t>(std::popcount(starts[w - 1]));
   auto edge_of_entry = [&](size_t i) -> uint32_t {
-    if (i >= first_degenerate) return kNoFace;
-    const uint64_t upto = starts[i / 64] & (~uint64_t{0} >> (63 - i % 64));
-    return starts_before[i / 64] + static_cast<uint32_t>(std::popcount(upto)) - 1;
+    return i < first_degenerate ? starts.rank(i + 1) - 1 : kNoFace;
   };
   // entries is a permutation of the face edges: turn it in place into
   // face_edges (face edge -> edge id) by following its cycles, instead of
   // holding a second array of 3 F ids.
-  std::vector<uint64_t> done((n3 + 63) / 64, 0);
+  RankedBits done;
+  done.assign(n3);
   for (size_t i = 0; i < n3; ++i) {
-    if (done[i / 64] >> (i % 64) & 1) continue;
-    done[i / 64] |= uint64_t{1} << (i % 64);
+    if (done.test(i)) continue;
+    done.set(i);
     uint32_t id = edge_of_entry(i), h = entries[i];
     while (h != i) {  // id belongs at face edge h; entry h moves on
       const uint32_t next_h = entries[h], next_id = edge_of_entry(h);
-      done[h / 64] |= uint64_t{1} << (h % 64);
+      done.set(h);
       entries[h] = id;
       id = next_id, h = next_h;
     }

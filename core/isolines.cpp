@@ -3,12 +3,12 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
-#include <bit>
 #include <chrono>
 #include <cmath>
 #include <limits>
 #include <numeric>
 
+#include "core/bits.h"
 #include "core/edge_table.h"
 #include "core/errors.h"
 #include "core/parallel.h"
@@ -109,6 +109,9 @@ int sign_of(double s, double zero_tol) {
   return 0;
 }
 
+// Parameter of uniform sample j of n along an edge.
+double uniform_t(int j, int n) { return double(j + 1) / double(n + 1); }
+
 // A gradient kept in single precision. Finite values beyond float's range
 // saturate, so a steep but finite gradient (near a cusp) stays finite.
 struct Vec3f {
@@ -143,8 +146,7 @@ struct Extraction {
   int per_edge = 0;
   std::vector<double> vertex_value, steiner_value;
   std::vector<Vec3f> vertex_grad, steiner_grad;
-  std::vector<uint64_t> active_bits;    // bit e: edge e is active
-  std::vector<uint32_t> active_before;  // active edges before each word of active_bits
+  RankedBits active_edges;
   std::vector<uint32_t> extra_edges;    // edges with added samples, increasing
   std::vector<uint32_t> extra_offset;   // CSR over extra_edges into extra_ids, extra_t
   std::vector<uint32_t> extra_ids;
@@ -163,17 +165,15 @@ struct Extraction {
   // Face edges. Once the active edges are known, only faces with one keep theirs
   // (other faces have no samples or crossings on their edges): a bit per
   // face, and three edge ids per such face, instead of 3 F ids.
-  std::vector<uint64_t> face_bits, vertex_bits;  // faces with an active edge; vertices in use
-  std::vector<uint32_t> face_before;             // such faces before each word of face_bits
-  std::vector<uint32_t> active_faces;            // those faces, increasing
-  std::vector<uint32_t> active_face_edges;       // 3 per active face
+  RankedBits face_has_active_edge, used_vertices;
+  std::vector<uint32_t> active_faces;       // the faces with an active edge, increasing
+  std::vector<uint32_t> active_face_edges;  // 3 per such face
   uint32_t face_edge(size_t f, int k) const {
     if (!et.face_edges.empty()) return et.face_edges[3 * f + k];
-    if (!(face_bits[f / 64] >> (f % 64) & 1)) return kNone;
-    const uint64_t below = f % 64 ? face_bits[f / 64] << (64 - f % 64) : 0;
-    return active_face_edges[3 * (face_before[f / 64] + std::popcount(below)) + k];
+    if (!face_has_active_edge.test(f)) return kNone;
+    return active_face_edges[3 * size_t{face_has_active_edge.rank(f)} + k];
   }
-  bool vertex_used(size_t v) const { return vertex_bits[v / 64] >> (v % 64) & 1; }
+  bool vertex_used(size_t v) const { return used_vertices.test(v); }
   // Edges with a NaN sample or vertex, increasing (usually none).
   std::vector<uint32_t> nan_edges;
   bool edge_nan(uint32_t e) const {
@@ -182,12 +182,6 @@ struct Extraction {
 
   double value(uint32_t id) const { return id < nv ? vertex_value[id] : steiner_value[id - nv]; }
   Vec3 grad(uint32_t id) const { return to_vec3(id < nv ? vertex_grad[id] : steiner_grad[id - nv]); }
-  bool edge_active(size_t e) const { return active_bits[e / 64] >> (e % 64) & 1; }
-  // Active edges before edge e.
-  uint32_t active_rank(size_t e) const {
-    const uint64_t below = e % 64 ? active_bits[e / 64] << (64 - e % 64) : 0;
-    return active_before[e / 64] + static_cast<uint32_t>(std::popcount(below));
-  }
   // Index into extra_edges, or -1.
   int extra_index(uint32_t e) const {
     if (extra_edges.empty()) return -1;
@@ -202,7 +196,7 @@ struct Extraction {
     const double* t = nullptr;      // and parameters
     int per_edge = 0;
     uint32_t id(int j) const { return ids ? ids[j] : first + j; }
-    double param(int j) const { return t ? t[j] : double(j + 1) / double(per_edge + 1); }
+    double param(int j) const { return t ? t[j] : uniform_t(j, per_edge); }
   };
   EdgeSamples samples(uint32_t e) const {
     EdgeSamples s;
@@ -212,23 +206,21 @@ struct Extraction {
       s.count = static_cast<int>(extra_offset[x + 1] - extra_offset[x]);
       s.ids = &extra_ids[extra_offset[x]];
       s.t = &extra_t[extra_offset[x]];
-    } else if (edge_active(e)) {
+    } else if (active_edges.test(e)) {
       s.count = per_edge;
-      s.first = static_cast<uint32_t>(nv + size_t{active_rank(e)} * per_edge);
+      s.first = static_cast<uint32_t>(nv + size_t{active_edges.rank(e)} * per_edge);
     }
     return s;
   }
   int edge_sample_count(uint32_t e) const { return samples(e).count; }
   uint32_t edge_sample(uint32_t e, int j) const { return samples(e).id(j); }
   double sample_t(uint32_t e, int j) const { return samples(e).param(j); }
-  double uniform_t(int j) const { return double(j + 1) / double(per_edge + 1); }
   void release_samples() {
     for (auto* v : {&vertex_value, &steiner_value}) std::vector<double>().swap(*v);
     for (auto* g : {&vertex_grad, &steiner_grad}) std::vector<Vec3f>().swap(*g);
-    for (auto* u : {&active_before, &extra_edges, &extra_offset, &extra_ids, &face_before,
-                    &active_faces, &active_face_edges, &nan_edges})
+    for (auto* u : {&extra_edges, &extra_offset, &extra_ids, &active_faces, &active_face_edges, &nan_edges})
       std::vector<uint32_t>().swap(*u);
-    for (auto* b : {&active_bits, &face_bits, &vertex_bits}) std::vector<uint64_t>().swap(*b);
+    for (auto* b : {&active_edges, &face_has_active_edge, &used_vertices}) b->release();
     std::vector<double>().swap(extra_t);
   }
   // The face passed as context for points on edge e (its first face).
@@ -445,6 +437,32 @@ double hermite_turning_point(double fa, double fb, double da, double db, double&
   return u;
 }
 
+// Once the active edges are known: keeps the edges of faces with an active
+// edge only, and a bit per vertex in use instead of vertex_face. PLM samples
+// every edge, so it keeps the whole table.
+void drop_unsampled_face_edges(Extraction& ex) {
+  const size_t nf = ex.mesh.num_faces();
+  ex.used_vertices.assign(ex.nv);
+  for (size_t v = 0; v < ex.nv; ++v)
+    if (ex.et.vertex_face[v] != kNone) ex.used_vertices.set(v);
+  std::vector<uint32_t>().swap(ex.et.vertex_face);
+  if (ex.opts.method == IsolineMethod::plm) return;
+  ex.face_has_active_edge.assign(nf);
+  for (size_t f = 0; f < nf; ++f) {
+    if (ex.et.degenerate[f]) continue;
+    bool any = false;
+    for (int k = 0; k < 3; ++k) any |= ex.active_edges.test(ex.et.face_edges[3 * f + k]);
+    if (!any) continue;
+    ex.face_has_active_edge.set(f);
+    ex.active_faces.push_back(static_cast<uint32_t>(f));
+  }
+  ex.face_has_active_edge.count();
+  ex.active_face_edges.reserve(3 * ex.active_faces.size());
+  for (uint32_t f : ex.active_faces)
+    for (int k = 0; k < 3; ++k) ex.active_face_edges.push_back(ex.et.face_edges[3 * size_t{f} + k]);
+  std::vector<uint32_t>().swap(ex.et.face_edges);
+}
+
 // Samples f in two passes so that memory stays proportional to the curve,
 // not to the mesh. Pass 1 evaluates every Steiner point in small per-thread
 // batches and keeps only each edge's value range (and whether f turns
@@ -452,34 +470,6 @@ double hermite_turning_point(double fa, double fb, double da, double db, double&
 // its edges contains an isovalue; pass 2 evaluates and stores the samples of
 // the edges of active faces. Inactive edges keep no samples: no isovalue
 // lies within their range, so they carry no crossing.
-// Once the active edges are known: keeps the edges of faces with an active
-// edge only, and a bit per vertex in use instead of vertex_face. PLM samples
-// every edge, so it keeps the whole table.
-void drop_unsampled_face_edges(Extraction& ex) {
-  const size_t nf = ex.mesh.num_faces();
-  ex.vertex_bits.assign((ex.nv + 63) / 64, 0);
-  for (size_t v = 0; v < ex.nv; ++v)
-    if (ex.et.vertex_face[v] != kNone) ex.vertex_bits[v / 64] |= uint64_t{1} << (v % 64);
-  std::vector<uint32_t>().swap(ex.et.vertex_face);
-  if (ex.opts.method == IsolineMethod::plm) return;
-  ex.face_bits.assign((nf + 63) / 64, 0);
-  for (size_t f = 0; f < nf; ++f) {
-    if (ex.et.degenerate[f]) continue;
-    bool any = false;
-    for (int k = 0; k < 3; ++k) any |= ex.edge_active(ex.et.face_edges[3 * f + k]);
-    if (!any) continue;
-    ex.face_bits[f / 64] |= uint64_t{1} << (f % 64);
-    ex.active_faces.push_back(static_cast<uint32_t>(f));
-  }
-  ex.face_before.assign(ex.face_bits.size() + 1, 0);
-  for (size_t w = 0; w < ex.face_bits.size(); ++w)
-    ex.face_before[w + 1] = ex.face_before[w] + static_cast<uint32_t>(std::popcount(ex.face_bits[w]));
-  ex.active_face_edges.reserve(3 * ex.active_faces.size());
-  for (uint32_t f : ex.active_faces)
-    for (int k = 0; k < 3; ++k) ex.active_face_edges.push_back(ex.et.face_edges[3 * size_t{f} + k]);
-  std::vector<uint32_t>().swap(ex.et.face_edges);
-}
-
 void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan_points) {
   const size_t ne = ex.et.num_edges();
   const int n = ex.per_edge;
@@ -523,8 +513,8 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
   // isovalue exactly when one of its edges' does: one byte per edge suffices.
   std::vector<uint8_t> hit(ne, 0), edge_nan(ne, 0);
   const size_t edges_per_chunk = std::max<size_t>(1, kEvalBatch / std::max(1, n));
-  std::vector<double> uniform_t(n);
-  for (int j = 0; j < n; ++j) uniform_t[j] = double(j + 1) / double(n + 1);
+  std::vector<double> uniform(n);
+  for (int j = 0; j < n; ++j) uniform[j] = uniform_t(j, n);
   p.grain = edges_per_chunk;
   if (n > 0) {
     parallel_for(
@@ -554,7 +544,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
             const uint32_t face = ex.edge_face(ed);
             for (int j = 0; j < n; ++j) {
               size_t id = (ed - b) * n + j;
-              pts[id] = lerp(a, c1, uniform_t[j]);  // as edge_point
+              pts[id] = lerp(a, c1, uniform[j]);  // as edge_point
               faces[id] = face;
             }
             used += ex.edge_ok(ed);
@@ -643,8 +633,8 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
 
   // Active edges: those of faces whose range holds an isovalue. PLM keeps
   // every edge, since its interior grid can hold loops the edges miss.
-  ex.active_bits.assign((ne + 63) / 64, 0);
-  auto activate = [&](size_t e) { ex.active_bits[e / 64] |= uint64_t{1} << (e % 64); };
+  ex.active_edges.assign(ne);
+  auto activate = [&](size_t e) { ex.active_edges.set(e); };
   if (ex.opts.method == IsolineMethod::plm) {
     for (size_t e = 0; e < ne; ++e)
       if (ex.edge_ok(e)) activate(e);
@@ -664,14 +654,12 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
   for (size_t e = 0; e < ne; ++e)
     if (edge_nan[e]) ex.nan_edges.push_back(static_cast<uint32_t>(e));
   std::vector<uint8_t>().swap(edge_nan);
-  ex.active_before.assign(ex.active_bits.size() + 1, 0);
-  for (size_t w = 0; w < ex.active_bits.size(); ++w)
-    ex.active_before[w + 1] = ex.active_before[w] + static_cast<uint32_t>(std::popcount(ex.active_bits[w]));
+  ex.active_edges.count();
 
   drop_unsampled_face_edges(ex);  // before the samples are kept: that is the phase's peak
 
   // Pass 2: the active edges' samples again, kept.
-  const size_t kept = size_t{ex.active_before.back()} * n;
+  const size_t kept = size_t{ex.active_edges.members()} * n;
   // Room for the hidden-crossing samples, so that adding them rarely moves
   // the arrays.
   ex.steiner_value.reserve(kept + kept / 256 + 64);
@@ -681,17 +669,16 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
   parallel_for(
       ne,
       [&](size_t b, size_t e) {
-        const size_t first = size_t{ex.active_rank(b)} * n;
-        const size_t last = (e < ne ? size_t{ex.active_rank(e)} : size_t{ex.active_before.back()}) * n;
+        const size_t first = size_t{ex.active_edges.rank(b)} * n, last = size_t{ex.active_edges.rank(e)} * n;
         if (first == last) return;
         std::vector<Vec3> pts(last - first), grads(last - first);
         std::vector<uint32_t> faces(last - first);
         size_t id = 0;
         for (size_t ed = b; ed < e; ++ed) {
-          if (!ex.edge_active(ed)) continue;
+          if (!ex.active_edges.test(ed)) continue;
           const uint32_t edge = static_cast<uint32_t>(ed), face = ex.edge_face(edge);
           for (int j = 0; j < n; ++j, ++id) {
-            pts[id] = ex.edge_point(edge, ex.uniform_t(j));
+            pts[id] = ex.edge_point(edge, uniform_t(j, n));
             faces[id] = face;
           }
         }
@@ -722,14 +709,11 @@ size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isova
       bool done = false;
     };
     std::vector<Candidate> cands;
-    for (uint32_t e = 0; e < ne; ++e) {
-      // Inactive edges have no isovalue in their range: skip them a word at a time.
-      if (ex.per_edge > 0 && e % 64 == 0 && ex.active_bits[e / 64] == 0) {
-        e += 63;
-        continue;
-      }
+    // Inactive edges have no isovalue in their range (without samples every
+    // edge is looked at).
+    auto next_edge = [&](size_t e) { return ex.per_edge > 0 ? ex.active_edges.next(e) : e; };
+    for (uint32_t e = static_cast<uint32_t>(next_edge(0)); e < ne; e = static_cast<uint32_t>(next_edge(e + 1))) {
       const int n = ex.edge_sample_count(e);
-      if (n == 0 && ex.per_edge > 0) continue;
       if (!ex.edge_ok(e)) continue;
       const Edge ed = ex.edge(e);
       const Vec3 dir = ex.mesh.vertex(ed.v1) - ex.mesh.vertex(ed.v0);
@@ -901,7 +885,7 @@ IsoCrossings find_crossings(Extraction& ex, double c) {
           visit(0.0, ex.value(ed.v0) - c);
           const uint32_t edge = static_cast<uint32_t>(e);
           const Extraction::EdgeSamples es = ex.samples(edge);
-          for (int j = 0; j < es.count; ++j) visit(es.param(j), ex.steiner_value[es.id(j) - ex.nv] - c);
+          for (int j = 0; j < es.count; ++j) visit(es.param(j), ex.value(es.id(j)) - c);
           visit(1.0, ex.value(ed.v1) - c);
         }
       },
@@ -2227,12 +2211,12 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
               continue;
             bool pos = false, neg = false;
             for (int k = 0; k < 3; ++k) {
-              int sg = sign_of(ex.vertex_value[mesh.corner(f, k)] - c, ztol);
+              int sg = sign_of(ex.value(mesh.corner(f, k)) - c, ztol);
               pos |= sg > 0, neg |= sg < 0;
               uint32_t ed = ex.face_edge(f, k);
               const Extraction::EdgeSamples es = ex.samples(ed);
               for (int j = 0; j < es.count; ++j) {
-                sg = sign_of(ex.steiner_value[es.id(j) - ex.nv] - c, ztol);
+                sg = sign_of(ex.value(es.id(j)) - c, ztol);
                 pos |= sg > 0, neg |= sg < 0;
               }
             }

@@ -230,14 +230,14 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
   } else {
     auto mesh = std::make_shared<TriangleMesh>(req.mesh->take());
     req.mesh.reset();
+    // The receive buffers of a large mesh sit freed in the RPC threads'
+    // arenas, where the pool cannot reuse them (a cached mesh left none).
+    if (wire::mesh_bytes(*mesh) >= kReleaseAfterReceiveBytes) release_freed_memory();
     mesh_id = wire::mesh_content_hash(*mesh);
     if (h.normalize()) normalize_to_unit_cube(*mesh);
     mesh_ptr = std::move(mesh);
   }
   const TriangleMesh& mesh = *mesh_ptr;
-  // The receive buffers of a large mesh sit freed in the RPC threads'
-  // arenas, where the pool cannot reuse them.
-  if (wire::mesh_bytes(mesh) >= kReleaseAfterReceiveBytes) release_freed_memory();
   t_mesh = lap();
   figures.faces = mesh.num_faces();
   figures.vertices = mesh.num_vertices();
