@@ -22,14 +22,14 @@ bool is_degenerate(const TriangleMesh& mesh, size_t f) {
 
 }  // namespace
 
-EdgeTable build_edge_table(const TriangleMesh& mesh) {
+EdgeTable build_edge_table(const TriangleMesh& mesh, const EdgeTableOptions& options) {
   EdgeTable t;
   const size_t nf = mesh.num_faces(), nv = mesh.num_vertices();
   if (nf > (size_t{kNoFace} - 1) / 3)
     throw InvalidInput("mesh: " + std::to_string(nf) + " faces; at most " +
                        std::to_string((size_t{kNoFace} - 1) / 3) + " are supported");
   const size_t n3 = 3 * nf;
-  t.degenerate.assign(nf, 0);
+  t.degenerate.assign(nf, false);
   t.vertex_face.assign(nv, kNoFace);
 
   // Bucket every face edge by its smaller vertex (CSR), then sort and dedupe
@@ -38,7 +38,7 @@ EdgeTable build_edge_table(const TriangleMesh& mesh) {
   std::vector<uint32_t> bucket_start(nv + 2, 0);
   for (size_t f = 0; f < nf; ++f) {
     if (is_degenerate(mesh, f)) {
-      t.degenerate[f] = 1;
+      t.degenerate[f] = true;
       ++t.num_degenerate;
       bucket_start[nv + 1] += 3;
       continue;
@@ -50,46 +50,88 @@ EdgeTable build_edge_table(const TriangleMesh& mesh) {
     }
   }
   for (size_t v = 0; v <= nv; ++v) bucket_start[v + 1] += bucket_start[v];
-  // Entries are face edges, 3 * face + k; the larger vertex is read back
-  // from the mesh when needed. bucket_start[v] serves as bucket v's fill
-  // cursor and is shifted back afterwards.
-  std::vector<uint32_t> entries(n3);
-  for (size_t f = 0; f < nf; ++f)
-    for (int k = 0; k < 3; ++k) {
-      const uint32_t a = mesh.corner(f, k), b = mesh.corner(f, (k + 1) % 3);
-      const size_t bucket = t.degenerate[f] ? nv : std::min(a, b);
-      entries[bucket_start[bucket]++] = static_cast<uint32_t>(3 * f + k);
-    }
-  for (size_t v = nv + 1; v > 0; --v) bucket_start[v] = bucket_start[v - 1];
-  bucket_start[0] = 0;
   auto other = [&](uint32_t h) {
     const size_t f = h / 3;
     const int k = static_cast<int>(h % 3);
     return std::max(mesh.corner(f, k), mesh.corner(f, (k + 1) % 3));
   };
-  // Sort every bucket by (larger vertex, face edge); the first entry of each
-  // run of equal larger vertices starts an edge and holds its smallest face.
-  // Edges are counted first, so edge_corner is allocated once at its size.
-  RankedBits starts;  // entry i starts an edge
+  // Face edges are sorted one block of buckets [v_begin, v_end) at a time
+  // (one block, the whole mesh, when face_edges is kept): entries holds the
+  // block's face edges, 3 * face + k, bucket by bucket; the larger vertex is
+  // read back from the mesh. Each bucket is sorted by (larger vertex, face
+  // edge), so the first entry of a run of equal larger vertices starts an
+  // edge and holds its smallest face. starts marks those, over all entries.
+  const size_t block_entries = options.face_edges ? n3 : std::max<size_t>(options.block_entries, 1);
+  const size_t first_degenerate = bucket_start[nv];
+  RankedBits starts;
   starts.assign(n3);
+  std::vector<uint32_t> entries, cursor;
   std::vector<uint64_t> keys;
-  for (size_t v = 0; v < nv; ++v) {
-    const uint32_t begin = bucket_start[v], end = bucket_start[v + 1];
-    keys.clear();
-    for (uint32_t i = begin; i < end; ++i)
-      keys.push_back(uint64_t{other(entries[i])} << 32 | entries[i]);
-    std::sort(keys.begin(), keys.end());
-    for (size_t i = 0; i < keys.size(); ++i) {
-      entries[begin + i] = static_cast<uint32_t>(keys[i]);
-      if (i == 0 || (keys[i] >> 32) != (keys[i - 1] >> 32)) starts.set(begin + i);
+  // Sorts buckets [v_begin, v_end) into entries; returns their edge count
+  // and, if `collect`, appends their edges to edge_corner.
+  auto sort_block = [&](size_t v_begin, size_t v_end, bool collect) {
+    const size_t base = bucket_start[v_begin];
+    entries.resize(bucket_start[v_end] - base);
+    cursor.assign(bucket_start.begin() + v_begin, bucket_start.begin() + v_end);
+    for (size_t f = 0; f < nf; ++f)
+      for (int k = 0; k < 3; ++k) {
+        const uint32_t a = mesh.corner(f, k), b = mesh.corner(f, (k + 1) % 3);
+        const size_t bucket = t.degenerate[f] ? nv : std::min(a, b);
+        if (bucket >= v_begin && bucket < v_end)
+          entries[cursor[bucket - v_begin]++ - base] = static_cast<uint32_t>(3 * f + k);
+      }
+    size_t edges = 0;
+    for (size_t v = v_begin; v < std::min(v_end, nv); ++v) {
+      const uint32_t begin = bucket_start[v], end = bucket_start[v + 1];
+      keys.clear();
+      for (uint32_t i = begin; i < end; ++i)
+        keys.push_back(uint64_t{other(entries[i - base])} << 32 | entries[i - base]);
+      std::sort(keys.begin(), keys.end());
+      for (size_t i = 0; i < keys.size(); ++i) {
+        entries[begin + i - base] = static_cast<uint32_t>(keys[i]);
+        if (i == 0 || (keys[i] >> 32) != (keys[i - 1] >> 32)) {
+          starts.set(begin + i);
+          ++edges;
+          if (collect) t.edge_corner.push_back(static_cast<uint32_t>(keys[i]));
+        }
+      }
+    }
+    return edges;
+  };
+  // The blocks: buckets while they fit (at least one each). With face_edges
+  // one block holds every bucket, the degenerate one too, so that entries
+  // ends up a permutation of all face edges.
+  std::vector<size_t> block_start{0};
+  if (options.face_edges) {
+    block_start.push_back(nv + 1);
+  } else {
+    for (size_t v = 0; v < nv;) {
+      size_t end = v + 1;
+      while (end < nv && bucket_start[end + 1] - bucket_start[v] <= block_entries) ++end;
+      block_start.push_back(v = end);
     }
   }
-  const size_t first_degenerate = bucket_start[nv];
-  std::vector<uint32_t>().swap(bucket_start);  // before edge_corner: the build's peak
+  const size_t num_blocks = block_start.size() - 1;
+  if (num_blocks == 1) {
+    // Count while sorting, then collect from the sorted entries.
+    const size_t edges = sort_block(block_start[0], block_start[1], false);
+    t.edge_corner.reserve(edges);
+    for (size_t i = starts.next(0); i < first_degenerate; i = starts.next(i + 1)) t.edge_corner.push_back(entries[i]);
+  } else {
+    // Two sweeps, one to count and one to collect, so that edge_corner is
+    // allocated once at its size.
+    size_t edges = 0;
+    for (size_t b = 0; b < num_blocks; ++b) edges += sort_block(block_start[b], block_start[b + 1], false);
+    t.edge_corner.reserve(edges);
+    for (size_t b = 0; b < num_blocks; ++b) sort_block(block_start[b], block_start[b + 1], true);
+  }
+  std::vector<uint32_t>().swap(cursor);
   starts.count();
-  t.edge_corner.reserve(starts.members());
-  for (size_t i = starts.next(0); i < first_degenerate; i = starts.next(i + 1))
-    t.edge_corner.push_back(entries[i]);
+  // The edges of bucket v start at the rank of its first entry.
+  for (size_t v = 0; v <= nv; ++v) bucket_start[v] = starts.rank(bucket_start[v]);
+  bucket_start.pop_back();
+  t.first_edge = std::move(bucket_start);
+  if (!options.face_edges) return t;
   // Edge id of entry i: the starts at or before it, less one.
   auto edge_of_entry = [&](size_t i) -> uint32_t {
     return i < first_degenerate ? starts.rank(i + 1) - 1 : kNoFace;

@@ -437,30 +437,49 @@ double hermite_turning_point(double fa, double fb, double da, double db, double&
   return u;
 }
 
-// Once the active edges are known: keeps the edges of faces with an active
-// edge only, and a bit per vertex in use instead of vertex_face. PLM samples
-// every edge, so it keeps the whole table.
-void drop_unsampled_face_edges(Extraction& ex) {
+// The faces in [begin, end) with an edge for which `marked` holds, with
+// their edge ids (3 a face) when the table keeps none. Such a face has two
+// corners on that edge, so only faces with two corners on marked edges are
+// looked up.
+template <class Marked>
+void faces_with_marked_edge(const Extraction& ex, size_t begin, size_t end, Marked marked,
+                            std::vector<uint32_t>& faces, std::vector<uint32_t>* face_edges) {
+  RankedBits on_marked;
+  on_marked.assign(ex.nv);
+  for (size_t e = 0; e < ex.et.num_edges(); ++e)
+    if (marked(e)) {
+      const Edge edg = ex.edge(e);
+      on_marked.set(edg.v0), on_marked.set(edg.v1);
+    }
+  for (size_t f = begin; f < end; ++f) {
+    if (ex.et.degenerate[f]) continue;
+    const int corners = on_marked.test(ex.mesh.corner(f, 0)) + on_marked.test(ex.mesh.corner(f, 1)) +
+                        on_marked.test(ex.mesh.corner(f, 2));
+    if (corners < 2) continue;
+    uint32_t ids[3];
+    bool any = false;
+    for (int k = 0; k < 3; ++k) any |= marked(ids[k] = ex.et.face_edge(ex.mesh, f, k));
+    if (!any) continue;
+    faces.push_back(static_cast<uint32_t>(f));
+    if (face_edges) face_edges->insert(face_edges->end(), ids, ids + 3);
+  }
+}
+
+// Once the active edges are known: the edges of faces with an active edge
+// (the table keeps none for power), and a bit per vertex in use instead of
+// vertex_face. PLM samples every edge, so it keeps the whole table.
+void keep_active_face_edges(Extraction& ex) {
   const size_t nf = ex.mesh.num_faces();
   ex.used_vertices.assign(ex.nv);
   for (size_t v = 0; v < ex.nv; ++v)
     if (ex.et.vertex_face[v] != kNone) ex.used_vertices.set(v);
   std::vector<uint32_t>().swap(ex.et.vertex_face);
   if (ex.opts.method == IsolineMethod::plm) return;
+  faces_with_marked_edge(
+      ex, 0, nf, [&](uint32_t e) { return ex.active_edges.test(e); }, ex.active_faces, &ex.active_face_edges);
   ex.face_has_active_edge.assign(nf);
-  for (size_t f = 0; f < nf; ++f) {
-    if (ex.et.degenerate[f]) continue;
-    bool any = false;
-    for (int k = 0; k < 3; ++k) any |= ex.active_edges.test(ex.et.face_edges[3 * f + k]);
-    if (!any) continue;
-    ex.face_has_active_edge.set(f);
-    ex.active_faces.push_back(static_cast<uint32_t>(f));
-  }
+  for (uint32_t f : ex.active_faces) ex.face_has_active_edge.set(f);
   ex.face_has_active_edge.count();
-  ex.active_face_edges.reserve(3 * ex.active_faces.size());
-  for (uint32_t f : ex.active_faces)
-    for (int k = 0; k < 3; ++k) ex.active_face_edges.push_back(ex.et.face_edges[3 * size_t{f} + k]);
-  std::vector<uint32_t>().swap(ex.et.face_edges);
 }
 
 // Samples f in two passes so that memory stays proportional to the curve,
@@ -508,10 +527,12 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
       p);
 
   // Pass 1.
-  // hit[e]: the range of f along edge e holds an isovalue. A face's edges
-  // share corners, so their ranges overlap and the face's range holds an
-  // isovalue exactly when one of its edges' does: one byte per edge suffices.
-  std::vector<uint8_t> hit(ne, 0), edge_nan(ne, 0);
+  // The range of f along edge e holds an isovalue (kHit), or e has a NaN
+  // sample or vertex (kNan). A face's edges share corners, so their ranges
+  // overlap and the face's range holds an isovalue exactly when one of its
+  // edges' does: one byte per edge suffices.
+  constexpr uint8_t kHit = 1, kNan = 2;
+  std::vector<uint8_t> edge_flags(ne, 0);
   const size_t edges_per_chunk = std::max<size_t>(1, kEvalBatch / std::max(1, n));
   std::vector<double> uniform(n);
   for (int j = 0; j < n; ++j) uniform[j] = uniform_t(j, n);
@@ -608,8 +629,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
               }
               fa = fb, da = db;
             }
-            hit[ed] = contains_isovalue(l, u);
-            edge_nan[ed] = nan_edge;
+            edge_flags[ed] = (contains_isovalue(l, u) ? kHit : 0) | (nan_edge ? kNan : 0);
           }
           nan_count += bad;
         },
@@ -620,8 +640,8 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
       if (!ex.edge_ok(ed)) continue;
       const double l = std::min(ex.value(edg.v0), ex.value(edg.v1));
       const double u = std::max(ex.value(edg.v0), ex.value(edg.v1));
-      edge_nan[ed] = !std::isfinite(ex.value(edg.v0)) || !std::isfinite(ex.value(edg.v1));
-      hit[ed] = contains_isovalue(l, u);
+      const bool nan_edge = !std::isfinite(ex.value(edg.v0)) || !std::isfinite(ex.value(edg.v1));
+      edge_flags[ed] = (contains_isovalue(l, u) ? kHit : 0) | (nan_edge ? kNan : 0);
     }
   }
   nan_points = nan_count.load();
@@ -639,24 +659,18 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
     for (size_t e = 0; e < ne; ++e)
       if (ex.edge_ok(e)) activate(e);
   } else {
-    for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
-      if (ex.et.degenerate[f]) continue;
-      bool any = false;
-      for (int k = 0; k < 3; ++k) {
-        uint32_t e = ex.et.face_edges[3 * f + k];
-        any |= edge_nan[e] || hit[e];
-      }
-      if (any)
-        for (int k = 0; k < 3; ++k) activate(ex.et.face_edges[3 * f + k]);
-    }
+    std::vector<uint32_t> hit_faces, hit_face_edges;
+    faces_with_marked_edge(
+        ex, ex.face_begin, ex.face_end, [&](uint32_t e) { return edge_flags[e] != 0; }, hit_faces,
+        &hit_face_edges);
+    for (uint32_t e : hit_face_edges) activate(e);
   }
-  std::vector<uint8_t>().swap(hit);
   for (size_t e = 0; e < ne; ++e)
-    if (edge_nan[e]) ex.nan_edges.push_back(static_cast<uint32_t>(e));
-  std::vector<uint8_t>().swap(edge_nan);
+    if (edge_flags[e] & kNan) ex.nan_edges.push_back(static_cast<uint32_t>(e));
+  std::vector<uint8_t>().swap(edge_flags);
   ex.active_edges.count();
 
-  drop_unsampled_face_edges(ex);  // before the samples are kept: that is the phase's peak
+  keep_active_face_edges(ex);  // before the samples are kept: that is the phase's peak
 
   // Pass 2: the active edges' samples again, kept.
   const size_t kept = size_t{ex.active_edges.members()} * n;
@@ -2126,7 +2140,11 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   ex.per_edge = opts.method == IsolineMethod::plm ? opts.plm_subdivisions - 1 : opts.samples;
 
   auto t0 = Clock::now();
-  ex.et = build_edge_table(mesh);
+  // Power looks up the edges of the few faces that need them; PLM samples
+  // every edge, so it keeps them all.
+  EdgeTableOptions table_options;
+  table_options.face_edges = opts.method == IsolineMethod::plm;
+  ex.et = build_edge_table(mesh, table_options);
   st.faces = mesh.num_faces();
   st.vertices = ex.nv;
   st.edges = ex.et.num_edges();
@@ -2137,7 +2155,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     ex.edge_in_range.assign(ex.et.num_edges(), 0);
     for (size_t f = ex.face_begin; f < ex.face_end; ++f)
       if (!ex.et.degenerate[f])
-        for (int k = 0; k < 3; ++k) ex.edge_in_range[ex.et.face_edges[3 * f + k]] = 1;
+        for (int k = 0; k < 3; ++k) ex.edge_in_range[ex.et.face_edge(mesh, f, k)] = 1;
   }
   st.seconds.topology = seconds_since(t0);
   t0 = Clock::now();

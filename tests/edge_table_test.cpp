@@ -40,7 +40,8 @@ TriangleMesh fin_mesh() {
 
 // Every edge is a unique face edge with its smallest face, in (v0, v1)
 // order, and every face edge names its edge.
-void expect_matches_brute_force(const TriangleMesh& m, const EdgeTable& t) {
+void expect_matches_brute_force(const TriangleMesh& m, const EdgeTable& t,
+                                const EdgeTableOptions& options = {}) {
   const auto expected = brute_force(m, t);
   ASSERT_EQ(t.num_edges(), expected.size());
   const std::vector<Edge> list = t.edge_list(m);
@@ -53,12 +54,20 @@ void expect_matches_brute_force(const TriangleMesh& m, const EdgeTable& t) {
     EXPECT_EQ(list[e].v1, key.second);
     EXPECT_EQ(t.edge_face(e), faces.front()) << "edge " << e;
     // edge_corner names a face edge of the edge's smallest face.
-    EXPECT_EQ(t.face_edges[t.edge_corner[e]], e);
+    EXPECT_EQ(t.face_edge(m, t.edge_corner[e] / 3, static_cast<int>(t.edge_corner[e] % 3)), e);
+    EXPECT_EQ(t.find_edge(m, key.second, key.first), e);
     ++e;
   }
+  // first_edge: the edges of each smaller vertex, in order.
+  ASSERT_EQ(t.first_edge.size(), m.num_vertices() + 1);
+  EXPECT_EQ(t.first_edge.front(), 0u);
+  EXPECT_EQ(t.first_edge.back(), t.num_edges());
+  for (uint32_t v = 0; v < m.num_vertices(); ++v)
+    for (uint32_t e = t.first_edge[v]; e < t.first_edge[v + 1]; ++e) EXPECT_EQ(t.edge(m, e).v0, v);
+  EXPECT_EQ(t.face_edges.size(), options.face_edges ? 3 * m.num_faces() : 0u);
   for (uint32_t f = 0; f < m.num_faces(); ++f)
     for (int k = 0; k < 3; ++k) {
-      const uint32_t id = t.face_edges[3 * f + k];
+      const uint32_t id = t.face_edge(m, f, k);
       if (t.degenerate[f]) {
         EXPECT_EQ(id, kNoFace);
         continue;
@@ -96,6 +105,35 @@ TEST(EdgeTable, ShuffledFacesWithDegenerateOnesThroughout) {
   const EdgeTable t = build_edge_table(m);
   EXPECT_EQ(t.num_degenerate, 2u + (nf + 11) / 17);
   expect_matches_brute_force(m, t);
+}
+
+TEST(EdgeTable, WithoutFaceEdgesInAnyBlockSizeTheEdgesAreTheSameAndLookedUp) {
+  TriangleMesh m = fin_mesh();
+  m.triangles.insert(m.triangles.end(), {m.corner(3, 0), m.corner(3, 0), m.corner(3, 1)});  // degenerate, last
+  const EdgeTable full = build_edge_table(m);
+  // Block sizes from one entry (a block per vertex) to the whole mesh.
+  for (size_t block : {size_t{1}, size_t{5}, size_t{64}, size_t{1} << 20}) {
+    EdgeTableOptions options;
+    options.face_edges = false;
+    options.block_entries = block;
+    const EdgeTable t = build_edge_table(m, options);
+    EXPECT_EQ(t.edge_corner, full.edge_corner) << "block " << block;
+    EXPECT_EQ(t.first_edge, full.first_edge) << "block " << block;
+    EXPECT_EQ(t.vertex_face, full.vertex_face);
+    EXPECT_EQ(t.num_degenerate, 3u);
+    expect_matches_brute_force(m, t, options);
+  }
+  // Vertices with no edge between them, and a vertex with none at all.
+  m.positions.insert(m.positions.end(), {5.0, 5.0, 5.0});
+  const EdgeTable t = build_edge_table(m);
+  const uint32_t lone = static_cast<uint32_t>(m.num_vertices() - 1);
+  EXPECT_EQ(t.find_edge(m, 0, lone), kNoFace);
+  EXPECT_EQ(t.first_edge[lone], t.first_edge[lone + 1]);
+  const Edge e0 = t.edge(m, 0);
+  uint32_t far = 0;
+  while (far == e0.v0 || t.find_edge(m, e0.v0, far) != kNoFace) ++far;
+  const auto expected = brute_force(m, t);
+  EXPECT_EQ(expected.count({std::min(e0.v0, far), std::max(e0.v0, far)}), 0u);
 }
 
 TEST(EdgeTable, EdgeFacesOfSomeEdgesAreAllTheirFacesInOrder) {
