@@ -157,6 +157,13 @@ EdgeTable build_edge_table(const TriangleMesh& mesh, const EdgeTableOptions& opt
   return t;
 }
 
+void EdgeTable::index_by_vertex(const TriangleMesh& mesh) {
+  const size_t nv = mesh.num_vertices();
+  first_edge.assign(nv + 1, 0);
+  for (size_t e = 0; e < num_edges(); ++e) ++first_edge[edge(mesh, e).v0 + 1];
+  for (size_t v = 0; v < nv; ++v) first_edge[v + 1] += first_edge[v];
+}
+
 std::vector<Edge> EdgeTable::edge_list(const TriangleMesh& mesh) const {
   std::vector<Edge> out(num_edges());
   for (size_t e = 0; e < out.size(); ++e) out[e] = edge(mesh, e);

@@ -66,6 +66,9 @@ struct EdgeTable {
     if (degenerate[f]) return kNoFace;
     return find_edge(mesh, mesh.corner(f, k), mesh.corner(f, (k + 1) % 3));
   }
+  /// Rebuilds first_edge from edge_corner, for a caller that released it
+  /// (V ids) while it had no lookups to do.
+  void index_by_vertex(const TriangleMesh& mesh);
   /// The whole edge list (8 bytes an edge), for results that keep it.
   std::vector<Edge> edge_list(const TriangleMesh& mesh) const;
 

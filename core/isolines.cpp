@@ -1,6 +1,7 @@
 #include "core/isolines.h"
 
 #include <algorithm>
+#include <cassert>
 #include <array>
 #include <atomic>
 #include <chrono>
@@ -181,7 +182,15 @@ struct Extraction {
   }
 
   double value(uint32_t id) const { return id < nv ? vertex_value[id] : steiner_value[id - nv]; }
-  Vec3 grad(uint32_t id) const { return to_vec3(id < nv ? vertex_grad[id] : steiner_grad[id - nv]); }
+  Vec3 grad(uint32_t id) const {
+    if (id >= nv) return to_vec3(steiner_grad[id - nv]);
+    assert(!grad_kept.size() || grad_kept.test(id));
+    return to_vec3(grad_kept.size() ? vertex_grad[grad_kept.rank(id)] : vertex_grad[id]);
+  }
+  // After compact_vertex_gradients: vertex_grad holds only these vertices'
+  // gradients, by rank, and probe_candidate marks the faces the hidden-loop
+  // search may probe (empty: every vertex keeps its gradient).
+  RankedBits grad_kept, probe_candidate;
   // Index into extra_edges, or -1.
   int extra_index(uint32_t e) const {
     if (extra_edges.empty()) return -1;
@@ -218,14 +227,25 @@ struct Extraction {
   void release_samples() {
     for (auto* v : {&vertex_value, &steiner_value}) std::vector<double>().swap(*v);
     for (auto* g : {&vertex_grad, &steiner_grad}) std::vector<Vec3f>().swap(*g);
-    for (auto* u : {&extra_edges, &extra_offset, &extra_ids, &active_faces, &active_face_edges, &nan_edges})
+    for (auto* u : {&extra_edges, &extra_offset, &extra_ids, &active_faces, &active_face_edges, &nan_edges,
+                    &active_edge_face})
       std::vector<uint32_t>().swap(*u);
-    for (auto* b : {&active_edges, &face_has_active_edge, &used_vertices}) b->release();
+    for (auto* b : {&active_edges, &face_has_active_edge, &used_vertices, &grad_kept, &probe_candidate})
+      b->release();
     std::vector<double>().swap(extra_t);
+    std::vector<Edge>().swap(active_edge_ends);
   }
+  // Once the samples are taken, power needs the active edges only: their
+  // ends and faces by rank replace the mesh-wide table (compact_edges).
+  size_t num_edges = 0;
+  bool edges_compact = false;
+  std::vector<Edge> active_edge_ends;
+  std::vector<uint32_t> active_edge_face;
   // The face passed as context for points on edge e (its first face).
-  uint32_t edge_face(uint32_t e) const { return et.edge_face(e); }
-  Edge edge(size_t e) const { return et.edge(mesh, e); }
+  uint32_t edge_face(uint32_t e) const {
+    return edges_compact ? active_edge_face[active_edges.rank(e)] : et.edge_face(e);
+  }
+  Edge edge(size_t e) const { return edges_compact ? active_edge_ends[active_edges.rank(e)] : et.edge(mesh, e); }
   Vec3 edge_point(uint32_t e, double t) const {
     const Edge ed = edge(e);
     return lerp(mesh.vertex(ed.v0), mesh.vertex(ed.v1), t);
@@ -446,7 +466,7 @@ void faces_with_marked_edge(const Extraction& ex, size_t begin, size_t end, Mark
                             std::vector<uint32_t>& faces, std::vector<uint32_t>* face_edges) {
   RankedBits on_marked;
   on_marked.assign(ex.nv);
-  for (size_t e = 0; e < ex.et.num_edges(); ++e)
+  for (size_t e = 0; e < ex.num_edges; ++e)
     if (marked(e)) {
       const Edge edg = ex.edge(e);
       on_marked.set(edg.v0), on_marked.set(edg.v1);
@@ -466,20 +486,91 @@ void faces_with_marked_edge(const Extraction& ex, size_t begin, size_t end, Mark
 }
 
 // Once the active edges are known: the edges of faces with an active edge
-// (the table keeps none for power), and a bit per vertex in use instead of
-// vertex_face. PLM samples every edge, so it keeps the whole table.
+// (the table keeps none for power). PLM samples every edge, so it keeps
+// the whole table.
 void keep_active_face_edges(Extraction& ex) {
   const size_t nf = ex.mesh.num_faces();
-  ex.used_vertices.assign(ex.nv);
-  for (size_t v = 0; v < ex.nv; ++v)
-    if (ex.et.vertex_face[v] != kNone) ex.used_vertices.set(v);
-  std::vector<uint32_t>().swap(ex.et.vertex_face);
   if (ex.opts.method == IsolineMethod::plm) return;
   faces_with_marked_edge(
       ex, 0, nf, [&](uint32_t e) { return ex.active_edges.test(e); }, ex.active_faces, &ex.active_face_edges);
   ex.face_has_active_edge.assign(nf);
   for (uint32_t f : ex.active_faces) ex.face_has_active_edge.set(f);
   ex.face_has_active_edge.count();
+}
+
+// Power, once the samples are taken: the active edges' ends and faces
+// replace the edge table, whose other edges are not looked at again.
+void compact_edges(Extraction& ex) {
+  ex.active_edge_ends.reserve(ex.active_edges.members());
+  ex.active_edge_face.reserve(ex.active_edges.members());
+  for (size_t e = ex.active_edges.next(0); e < ex.num_edges; e = ex.active_edges.next(e + 1)) {
+    ex.active_edge_ends.push_back(ex.edge(e));
+    ex.active_edge_face.push_back(ex.edge_face(static_cast<uint32_t>(e)));
+  }
+  ex.edges_compact = true;
+  std::vector<uint32_t>().swap(ex.et.edge_corner);
+  std::vector<uint32_t>().swap(ex.et.first_edge);
+}
+
+// The Lipschitz prefilter of the hidden-loop search: f cannot reach c
+// inside face f if every corner is farther from c than reach * edge *
+// |grad f|. Maxima of squares, one root each: sqrt is monotone and
+// correctly rounded, so this equals the max of the norms.
+bool prefilter_rules_out(const Extraction& ex, size_t f, double c) {
+  double gap = INFINITY, slope2 = 0, edge2 = 0;
+  for (int k = 0; k < 3; ++k) {
+    uint32_t v = ex.mesh.corner(f, k);
+    gap = std::min(gap, std::abs(ex.value(v) - c));
+    slope2 = std::max(slope2, norm2(ex.grad(v)));
+    edge2 = std::max(edge2, norm2(ex.mesh.vertex(ex.mesh.corner(f, (k + 1) % 3)) - ex.mesh.vertex(v)));
+  }
+  return gap > ex.opts.hidden_search_reach * std::sqrt(edge2) * std::sqrt(slope2);
+}
+
+// Power, right after pass 1: vertex gradients are read again only at the
+// corners of faces with an edge whose range holds an isovalue (`hit`; the
+// crossed faces, and the ends of every edge that gets samples, are among
+// them) and of faces the hidden-loop search may probe, those the prefilter
+// keeps for some isovalue. Only those keep theirs, before pass 2 adds its
+// samples. A face with a hit edge has two corners on it, so the faces with
+// two corners on hit edges are kept: a superset, found without edge ids.
+// With the search over every face (reach 0), or over every edge (no
+// samples: add_hidden_crossing_samples), all are kept.
+template <class Hit>
+void compact_vertex_gradients(Extraction& ex, std::span<const double> isovalues, Hit hit) {
+  const bool search_loops = ex.opts.find_hidden_components;
+  if (search_loops && (!(ex.opts.hidden_search_reach > 0) || ex.per_edge == 0)) return;
+  const size_t nf = ex.mesh.num_faces();
+  RankedBits on_hit, keep;
+  on_hit.assign(ex.nv);
+  keep.assign(ex.nv);
+  for (size_t e = 0; e < ex.num_edges; ++e)
+    if (hit(e)) {
+      const Edge edg = ex.edge(e);
+      on_hit.set(edg.v0), on_hit.set(edg.v1);
+    }
+  auto keep_corners = [&](size_t f) {
+    for (int k = 0; k < 3; ++k) keep.set(ex.mesh.corner(f, k));
+  };
+  if (search_loops) ex.probe_candidate.assign(nf);
+  for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
+    if (ex.et.degenerate[f]) continue;
+    const int corners = on_hit.test(ex.mesh.corner(f, 0)) + on_hit.test(ex.mesh.corner(f, 1)) +
+                        on_hit.test(ex.mesh.corner(f, 2));
+    if (corners >= 2) keep_corners(f);
+    if (!search_loops) continue;
+    bool candidate = false;
+    for (double c : isovalues) candidate |= !prefilter_rules_out(ex, f, c);
+    if (!candidate) continue;
+    ex.probe_candidate.set(f);
+    keep_corners(f);
+  }
+  keep.count();
+  std::vector<Vec3f> kept;
+  kept.reserve(keep.members());
+  for (size_t v = keep.next(0); v < ex.nv; v = keep.next(v + 1)) kept.push_back(ex.vertex_grad[v]);
+  ex.vertex_grad = std::move(kept);
+  ex.grad_kept = std::move(keep);
 }
 
 // Samples f in two passes so that memory stays proportional to the curve,
@@ -490,7 +581,7 @@ void keep_active_face_edges(Extraction& ex) {
 // the edges of active faces. Inactive edges keep no samples: no isovalue
 // lies within their range, so they carry no crossing.
 void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan_points) {
-  const size_t ne = ex.et.num_edges();
+  const size_t ne = ex.num_edges;
   const int n = ex.per_edge;
   const double ztol = ex.opts.zero_tolerance;
   const bool look_for_dips = ex.opts.method == IsolineMethod::power && ex.opts.find_hidden_components;
@@ -501,6 +592,9 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
     return it != sorted.end() && *it <= hi + ztol;
   };
 
+  // No edge lookups until the active faces are found: the vertex index of
+  // the edge table goes for the sampling's peak, and is rebuilt after it.
+  std::vector<uint32_t>().swap(ex.et.first_edge);
   ex.vertex_value.resize(ex.nv);
   ex.vertex_grad.resize(ex.nv);
   std::atomic<size_t> nan_count{0};
@@ -525,15 +619,23 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
         nan_count += bad;
       },
       p);
+  // vertex_face was the vertices' evaluation context: a bit per vertex in
+  // use is all that is read from here on.
+  ex.used_vertices.assign(ex.nv);
+  for (size_t v = 0; v < ex.nv; ++v)
+    if (ex.et.vertex_face[v] != kNone) ex.used_vertices.set(v);
+  std::vector<uint32_t>().swap(ex.et.vertex_face);
 
   // Pass 1.
-  // The range of f along edge e holds an isovalue (kHit), or e has a NaN
-  // sample or vertex (kNan). A face's edges share corners, so their ranges
-  // overlap and the face's range holds an isovalue exactly when one of its
-  // edges' does: one byte per edge suffices.
-  constexpr uint8_t kHit = 1, kNan = 2;
-  std::vector<uint8_t> edge_flags(ne, 0);
-  const size_t edges_per_chunk = std::max<size_t>(1, kEvalBatch / std::max(1, n));
+  // The range of f along edge e holds an isovalue (edge_hit), or e has a
+  // NaN sample or vertex (edge_has_nan). A face's edges share corners, so
+  // their ranges overlap and the face's range holds an isovalue exactly
+  // when one of its edges' does: a bit per edge suffices.
+  // Bits, set without atomics: chunks of whole 64-edge words each.
+  RankedBits edge_hit, edge_has_nan;
+  edge_hit.assign(ne);
+  edge_has_nan.assign(ne);
+  const size_t edges_per_chunk = (std::max<size_t>(1, kEvalBatch / std::max(1, n)) + 63) / 64 * 64;
   std::vector<double> uniform(n);
   for (int j = 0; j < n; ++j) uniform[j] = uniform_t(j, n);
   p.grain = edges_per_chunk;
@@ -629,7 +731,8 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
               }
               fa = fb, da = db;
             }
-            edge_flags[ed] = (contains_isovalue(l, u) ? kHit : 0) | (nan_edge ? kNan : 0);
+            if (contains_isovalue(l, u)) edge_hit.set(ed);
+            if (nan_edge) edge_has_nan.set(ed);
           }
           nan_count += bad;
         },
@@ -641,7 +744,8 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
       const double l = std::min(ex.value(edg.v0), ex.value(edg.v1));
       const double u = std::max(ex.value(edg.v0), ex.value(edg.v1));
       const bool nan_edge = !std::isfinite(ex.value(edg.v0)) || !std::isfinite(ex.value(edg.v1));
-      edge_flags[ed] = (contains_isovalue(l, u) ? kHit : 0) | (nan_edge ? kNan : 0);
+      if (contains_isovalue(l, u)) edge_hit.set(ed);
+      if (nan_edge) edge_has_nan.set(ed);
     }
   }
   nan_points = nan_count.load();
@@ -651,6 +755,11 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
     sampled_edges = static_cast<size_t>(std::count(ex.edge_in_range.begin(), ex.edge_in_range.end(), 1));
   ex.evaluations += ex.nv + sampled_edges * n;
 
+  // The cut reads the whole edge list at the end, and the vertices with it;
+  // otherwise few vertices' gradients are read again.
+  if (ex.opts.method == IsolineMethod::power && !ex.opts.edge_list)
+    compact_vertex_gradients(ex, isovalues, [&](size_t e) { return edge_hit.test(e) || edge_has_nan.test(e); });
+
   // Active edges: those of faces whose range holds an isovalue. PLM keeps
   // every edge, since its interior grid can hold loops the edges miss.
   ex.active_edges.assign(ne);
@@ -659,15 +768,17 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
     for (size_t e = 0; e < ne; ++e)
       if (ex.edge_ok(e)) activate(e);
   } else {
+    if (ex.et.face_edges.empty()) ex.et.index_by_vertex(ex.mesh);
     std::vector<uint32_t> hit_faces, hit_face_edges;
     faces_with_marked_edge(
-        ex, ex.face_begin, ex.face_end, [&](uint32_t e) { return edge_flags[e] != 0; }, hit_faces,
+        ex, ex.face_begin, ex.face_end, [&](uint32_t e) { return edge_hit.test(e) || edge_has_nan.test(e); }, hit_faces,
         &hit_face_edges);
     for (uint32_t e : hit_face_edges) activate(e);
   }
-  for (size_t e = 0; e < ne; ++e)
-    if (edge_flags[e] & kNan) ex.nan_edges.push_back(static_cast<uint32_t>(e));
-  std::vector<uint8_t>().swap(edge_flags);
+  for (size_t e = edge_has_nan.next(0); e < ne; e = edge_has_nan.next(e + 1))
+    ex.nan_edges.push_back(static_cast<uint32_t>(e));
+  edge_hit.release();
+  edge_has_nan.release();
   ex.active_edges.count();
 
   keep_active_face_edges(ex);  // before the samples are kept: that is the phase's peak
@@ -711,7 +822,7 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
 // isovalue separates it from both neighbours. Two rounds catch a second dip
 // inside the first. Returns the number of samples added.
 size_t add_hidden_crossing_samples(Extraction& ex, std::span<const double> isovalues) {
-  const size_t ne = ex.et.num_edges();
+  const size_t ne = ex.num_edges;
   size_t added_total = 0;
   for (int round = 0; round < 2; ++round) {
     struct Candidate {
@@ -858,7 +969,7 @@ struct Bracket {
 IsoCrossings find_crossings(Extraction& ex, double c) {
   IsoCrossings out;
   const double ztol = ex.opts.zero_tolerance;
-  const size_t ne = ex.et.num_edges();
+  const size_t ne = ex.num_edges;
 
   for (size_t v = 0; v < ex.nv; ++v) {
     if (!ex.vertex_used(v)) continue;
@@ -882,9 +993,9 @@ IsoCrossings find_crossings(Extraction& ex, double c) {
         std::vector<Bracket>& out_b = chunk_brackets[b / kEdgeChunk];
         for (size_t e = b; e < end; ++e) {
           if (ex.edge_nan(static_cast<uint32_t>(e)) || !ex.edge_ok(e)) continue;
-          // An edge left without samples has no isovalue in its range, so no
-          // sign change (vertices at c are crossings of their own, above).
-          if (ex.per_edge > 0 && ex.edge_sample_count(static_cast<uint32_t>(e)) == 0) continue;
+          // An inactive edge has no isovalue in its range, so no sign change
+          // (vertices at c are crossings of their own, above).
+          if (!ex.active_edges.test(e)) continue;
           const Edge ed = ex.edge(e);
           double last_t = 0, last_s = 0;
           int last_sign = 0;
@@ -1983,7 +2094,9 @@ void zero_edge_pieces(const Extraction& ex, const IsoCrossings& cr, double c, ui
   const double ztol = ex.opts.zero_tolerance;
   if (cr.vertices_at_c.size() < 2) return;  // an edge at c has both ends at c
   std::vector<uint32_t> at_c;
-  for (uint32_t e = 0; e < ex.et.num_edges(); ++e) {
+  // An edge at c has an isovalue in its range, so it is active.
+  for (uint32_t e = static_cast<uint32_t>(ex.active_edges.next(0)); e < ex.num_edges;
+       e = static_cast<uint32_t>(ex.active_edges.next(e + 1))) {
     const Edge ed = ex.edge(e);
     if (ex.edge_nan(e) || cr.vertex_crossing(ed.v0) == kNone || cr.vertex_crossing(ed.v1) == kNone)
       continue;
@@ -2147,12 +2260,12 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   ex.et = build_edge_table(mesh, table_options);
   st.faces = mesh.num_faces();
   st.vertices = ex.nv;
-  st.edges = ex.et.num_edges();
+  st.edges = ex.num_edges = ex.et.num_edges();
   st.degenerate_faces = ex.et.num_degenerate;
   ex.face_begin = std::min(opts.face_begin, mesh.num_faces());
   ex.face_end = std::min(opts.face_end, mesh.num_faces());
   if (ex.face_begin > 0 || ex.face_end < mesh.num_faces()) {
-    ex.edge_in_range.assign(ex.et.num_edges(), 0);
+    ex.edge_in_range.assign(ex.num_edges, 0);
     for (size_t f = ex.face_begin; f < ex.face_end; ++f)
       if (!ex.et.degenerate[f])
         for (int k = 0; k < 3; ++k) ex.edge_in_range[ex.et.face_edge(mesh, f, k)] = 1;
@@ -2174,6 +2287,10 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
       if (face_nan[f]) st.nan_faces.push_back(static_cast<uint32_t>(f));
     }
   }
+
+  // The cut reads the whole edge list at the end; otherwise the active
+  // edges are all that is left to look at.
+  if (opts.method == IsolineMethod::power && !opts.edge_list) compact_edges(ex);
 
   // PLM: values at the interior grid nodes of every face, once.
   std::vector<double> plm_interior;
@@ -2258,16 +2375,9 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
             // face if every corner is farther from c than
             // reach * edge * |grad f|.
             if (opts.hidden_search_reach > 0) {
-              // Maxima of squares, one root each: sqrt is monotone and
-              // correctly rounded, so this equals the max of the norms.
-              double gap = INFINITY, slope2 = 0, edge2 = 0;
-              for (int k = 0; k < 3; ++k) {
-                uint32_t v = mesh.corner(f, k);
-                gap = std::min(gap, std::abs(ex.value(v) - c));
-                slope2 = std::max(slope2, norm2(ex.grad(v)));
-                edge2 = std::max(edge2, norm2(mesh.vertex(mesh.corner(f, (k + 1) % 3)) - mesh.vertex(v)));
-              }
-              if (gap > opts.hidden_search_reach * std::sqrt(edge2) * std::sqrt(slope2)) continue;
+              // Only candidates' corners may have kept their gradients.
+              if (ex.probe_candidate.size() && !ex.probe_candidate.test(f)) continue;
+              if (prefilter_rules_out(ex, f, c)) continue;
             }
             kf.probe.push_back(static_cast<uint32_t>(f));
           }
@@ -2395,6 +2505,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     for (CurvePiece& p : pieces) result.pieces.push_back(std::move(p));
     chain_pieces(result.pieces, first_piece, result.pieces.size(), result.crossings, iso,
                  result.polylines);
+    if (!opts.keep_pieces) std::vector<CurvePiece>().swap(result.pieces);
     st.seconds.chaining += seconds_since(t0);
   }
   // The extraction's arrays go before the result's edge list is written
@@ -2403,7 +2514,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   std::vector<uint8_t>().swap(ex.edge_in_range);
   std::vector<uint8_t>().swap(face_nan);
   std::vector<double>().swap(plm_interior);
-  result.edges = ex.et.edge_list(mesh);
+  if (opts.edge_list) result.edges = ex.et.edge_list(mesh);
   ex.et = EdgeTable();
   st.crossings = result.crossings.size();
   st.polylines = result.polylines.size();

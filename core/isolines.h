@@ -99,6 +99,12 @@ struct IsolineOptions {
   double min_point_spacing = 0.035; ///< Power-diagram vertices closer than this fraction of
                                     ///< their face's longest edge are thinned out (0 = keep all).
   int error_samples_per_segment = 8;  ///< Points per output segment for E_avg / E_max.
+  /// Fill IsolineResult::edges, the mesh's whole edge list (8 bytes an
+  /// edge). Cutting the mesh needs it; polylines and pieces do not.
+  bool edge_list = true;
+  /// Keep IsolineResult::pieces once they are chained into polylines.
+  /// Cutting the mesh and merging shards read them; polylines do not.
+  bool keep_pieces = true;
   /// Shard of a sharded job (core/shards.h): only faces in [face_begin,
   /// face_end) get curve pieces, and only their edges are sampled. Crossings
   /// stay canonical per edge, so shards over a partition of the faces merge
@@ -177,10 +183,12 @@ struct IsolineStats {
 
 struct IsolineResult {
   std::vector<double> isovalues;   ///< As given.
-  std::vector<Edge> edges;         ///< The unique edge table crossings refer to.
+  std::vector<Edge> edges;         ///< The unique edge table crossings refer to (empty
+                                   ///< unless IsolineOptions::edge_list).
   std::vector<Crossing> crossings; ///< Canonical crossings, all isovalues.
   std::vector<uint32_t> crossing_iso;  ///< Isovalue index of each crossing.
-  std::vector<CurvePiece> pieces;  ///< Per-face curves, sorted by (iso, face).
+  std::vector<CurvePiece> pieces;  ///< Per-face curves, sorted by (iso, face) (empty
+                                   ///< unless IsolineOptions::keep_pieces).
   std::vector<Polyline> polylines; ///< Chained curves, sorted by isovalue, deterministic.
   IsolineStats stats;
 };

@@ -285,11 +285,21 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
     default:
       break;
   }
+  opts.edge_list = h.outputs().cut();  // 8 bytes an edge that only the cut reads
+  opts.keep_pieces = h.outputs().cut() || h.outputs().pieces();
   opts.face_begin = h.face_begin();
   if (h.face_end() != 0) opts.face_end = h.face_end();
   opts.pool = &pool;
   opts.cancel = &cancel;
-  opts.progress = [&sink](IsolinePhase phase, size_t done, size_t total) {
+  // A large mesh's extraction hands back what it freed before its sampling
+  // and before each isovalue: that scratch sits freed in the arenas of the
+  // threads that used it, where the next phase does not reuse all of it, and
+  // the process keeps freed memory (retain_freed_memory).
+  const bool large = wire::mesh_bytes(mesh) >= kReleaseAfterReceiveBytes;
+  opts.progress = [&sink, large](IsolinePhase phase, size_t done, size_t total) {
+    if (large && (phase == IsolinePhase::sampling || phase == IsolinePhase::crossings)) {
+      release_freed_memory();
+    }
     if (phase != IsolinePhase::done) sink.progress(phase_name(phase), done, total);
   };
   const std::vector<double> isovalues(h.isovalues().begin(), h.isovalues().end());

@@ -56,6 +56,10 @@ ABSL_FLAG(uint64_t, max_sample_points, 64'000'000,
 ABSL_FLAG(uint64_t, max_picture_pixels, 64'000'000, "Pixels of a requested picture");
 ABSL_FLAG(uint32_t, max_message_bytes, 8u << 20,
           "Largest message received (>= 4 MiB); clients send chunks of ~1 MiB, messages of at most 4 MiB");
+ABSL_FLAG(uint32_t, receive_window_bytes, 2u << 20,
+          "Flow-control window of each call's input: the most a client may send ahead of the server "
+          "reading it. 0 = gRPC's own window, grown to the link's bandwidth-delay product: faster over "
+          "long fat links, but a fast client's whole upload can then sit in the server's memory");
 ABSL_FLAG(uint64_t, mesh_cache_bytes, uint64_t{1} << 30, "Memory for meshes stored by UploadMesh (LRU)");
 ABSL_FLAG(uint32_t, drain_seconds, 20, "On SIGTERM, how long in-flight jobs may still run");
 ABSL_FLAG(uint32_t, max_connection_age_seconds, 0,
@@ -203,6 +207,13 @@ int run() {
   // Reads of at most 512 KiB: gRPC sizes a connection's read buffer by its
   // recent reads (up to 4 MiB) and keeps it while the job runs.
   builder.AddChannelArgument(GRPC_ARG_TCP_MAX_READ_CHUNK_SIZE, 512 * 1024);
+  // Reads of at most 512 KiB: gRPC sizes a connection's read buffer by its
+  // recent reads (up to 4 MiB) and keeps it while the job runs.
+  builder.AddChannelArgument(GRPC_ARG_TCP_MAX_READ_CHUNK_SIZE, 512 * 1024);
+  if (const uint32_t window = absl::GetFlag(FLAGS_receive_window_bytes); window > 0) {
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, static_cast<int>(std::min<uint32_t>(window, INT32_MAX)));
+  }
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 60'000);
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20'000);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10'000);

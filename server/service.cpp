@@ -218,6 +218,7 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
   }
 
   void input_ended() {
+    v1::JobInput().Swap(&in_);  // the last chunk's arrays, kept for reuse by reads that will not come
     if (ctx_->IsCancelled()) return state_->finish({grpc::StatusCode::CANCELLED, "cancelled by the client"});
     try {
       if (!req_)
@@ -438,6 +439,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadInput> {
   }
 
   void input_ended() {
+    v1::UploadInput().Swap(&in_);  // as in RunReactor
     if (ctx_->IsCancelled()) return finish({grpc::StatusCode::CANCELLED, "cancelled by the client"});
     if (!mesh_)
       return finish({grpc::StatusCode::INVALID_ARGUMENT,

@@ -122,6 +122,10 @@ TEST(EdgeTable, WithoutFaceEdgesInAnyBlockSizeTheEdgesAreTheSameAndLookedUp) {
     EXPECT_EQ(t.vertex_face, full.vertex_face);
     EXPECT_EQ(t.num_degenerate, 3u);
     expect_matches_brute_force(m, t, options);
+    EdgeTable reindexed = t;
+    reindexed.first_edge.clear();
+    reindexed.index_by_vertex(m);
+    EXPECT_EQ(reindexed.first_edge, t.first_edge);
   }
   // Vertices with no edge between them, and a vertex with none at all.
   m.positions.insert(m.positions.end(), {5.0, 5.0, 5.0});

@@ -363,3 +363,95 @@ TEST(Isolines, HeartAndStarSingularPointsLandOnTheAnalyticPointsForManyGrids) {
 
 }  // namespace
 }  // namespace isoslice
+
+namespace isoslice {
+namespace {
+
+// Without the edge list the extraction keeps only the active edges and the
+// gradients of the vertices it may read again (compact_edges,
+// compact_vertex_gradients): the result must not change.
+void expect_same_without_edge_list(const TriangleMesh& mesh, const std::string& expr, std::vector<double> isos,
+                                   IsolineOptions opts, const std::string& label) {
+  SCOPED_TRACE(label);
+  opts.edge_list = true;
+  const IsolineResult full = run(mesh, expr, isos, opts);
+  opts.edge_list = false;
+  const IsolineResult compact = run(mesh, expr, isos, opts);
+  EXPECT_EQ(full.edges.size(), full.stats.edges);
+  EXPECT_TRUE(compact.edges.empty());
+  ASSERT_EQ(full.crossings.size(), compact.crossings.size());
+  for (size_t i = 0; i < full.crossings.size(); ++i) {
+    EXPECT_TRUE(full.crossings[i].position == compact.crossings[i].position) << "crossing " << i;
+    EXPECT_EQ(full.crossings[i].edge, compact.crossings[i].edge);
+    EXPECT_EQ(full.crossings[i].vertex, compact.crossings[i].vertex);
+    EXPECT_EQ(full.crossings[i].t, compact.crossings[i].t);
+  }
+  ASSERT_EQ(full.pieces.size(), compact.pieces.size());
+  for (size_t i = 0; i < full.pieces.size(); ++i) {
+    EXPECT_EQ(full.pieces[i].face, compact.pieces[i].face);
+    EXPECT_EQ(full.pieces[i].begin, compact.pieces[i].begin);
+    EXPECT_EQ(full.pieces[i].end, compact.pieces[i].end);
+    EXPECT_EQ(full.pieces[i].edge, compact.pieces[i].edge);
+    EXPECT_TRUE(full.pieces[i].interior == compact.pieces[i].interior) << "piece " << i;
+  }
+  ASSERT_EQ(full.polylines.size(), compact.polylines.size());
+  for (size_t i = 0; i < full.polylines.size(); ++i) {
+    EXPECT_EQ(full.polylines[i].closed, compact.polylines[i].closed);
+    EXPECT_TRUE(full.polylines[i].points == compact.polylines[i].points) << "polyline " << i;
+    EXPECT_EQ(full.polylines[i].faces, compact.polylines[i].faces);
+  }
+  EXPECT_EQ(full.stats.crossed_faces, compact.stats.crossed_faces);
+  EXPECT_EQ(full.stats.hidden_components, compact.stats.hidden_components);
+  EXPECT_EQ(full.stats.faces_at_isovalue, compact.stats.faces_at_isovalue);
+  EXPECT_EQ(full.stats.nan_faces, compact.stats.nan_faces);
+  EXPECT_EQ(full.stats.field_evaluations, compact.stats.field_evaluations);
+  EXPECT_EQ(full.stats.e_max, compact.stats.e_max);
+  // Without the pieces, too: the same polylines and counts.
+  opts.keep_pieces = false;
+  const IsolineResult bare = run(mesh, expr, isos, opts);
+  EXPECT_TRUE(bare.pieces.empty());
+  ASSERT_EQ(full.polylines.size(), bare.polylines.size());
+  for (size_t i = 0; i < full.polylines.size(); ++i)
+    EXPECT_TRUE(full.polylines[i].points == bare.polylines[i].points) << "polyline " << i;
+  EXPECT_EQ(full.stats.crossings, bare.stats.crossings);
+  EXPECT_EQ(full.stats.e_max, bare.stats.e_max);
+}
+
+TEST(Isolines, WithoutTheEdgeListTheResultIsTheSame) {
+  const TriangleMesh sphere = make_icosphere(4);
+  expect_same_without_edge_list(sphere, "klein", {0.0, 0.3}, {}, "klein on a sphere");
+  IsolineOptions full_search;
+  full_search.hidden_search_reach = 0;  // every face may be probed: all gradients kept
+  expect_same_without_edge_list(sphere, "klein", {0.0, 0.3}, full_search, "full hidden search");
+  IsolineOptions no_search;
+  no_search.find_hidden_components = false;
+  expect_same_without_edge_list(sphere, "klein", {0.0, 0.3}, no_search, "no hidden search");
+  IsolineOptions shard;
+  shard.face_begin = sphere.num_faces() / 3;
+  shard.face_end = 2 * sphere.num_faces() / 3;
+  expect_same_without_edge_list(sphere, "x + 0.5*y*z", {0.0, 0.2}, shard, "a shard");
+  IsolineOptions no_samples;
+  no_samples.samples = 0;
+  expect_same_without_edge_list(sphere, "x + 0.5*y*z", {0.0, 0.2}, no_samples, "vertices only");
+
+  expect_same_without_edge_list(make_grid(-1, -1, 1, 1, 4, 4), "x", {0.0}, {}, "vertices at c");
+  expect_same_without_edge_list(make_grid(-1, -1, 1, 1, 4, 4), "x*y", {0.0}, {}, "edges at c");
+  expect_same_without_edge_list(make_grid(-1, -1, 1, 1, 3, 3), "z", {0.0}, {}, "faces at c");
+  expect_same_without_edge_list(make_grid(-1, -1, 1, 1, 8, 8), "log(x + 0.75) + 0*y", {0.0}, {}, "NaN");
+
+  TriangleMesh tri;
+  tri.positions = {-1, -1, 0, 2, -1, 0, -1, 2, 0};
+  tri.triangles = {0, 1, 2};
+  expect_same_without_edge_list(tri, "x^2 + y^2", {0.04}, {}, "a loop inside one face");
+  TriangleMesh two;
+  two.positions = {-0.5, 0, 0, 0.5, 0, 0, 0, 0.5, 0, 0, -0.5, 0};
+  two.triangles = {0, 1, 2, 1, 0, 3};
+  expect_same_without_edge_list(two, "y - 20*(x - 0.013)^2", {-0.001}, {}, "a dip between samples");
+  IsolineOptions plm;
+  plm.method = IsolineMethod::plm;
+  plm.plm_subdivisions = 3;
+  expect_same_without_edge_list(sphere, "klein", {0.0}, plm, "PLM");
+}
+
+}  // namespace
+}  // namespace isoslice

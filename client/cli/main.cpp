@@ -588,7 +588,9 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-JobOutcome run_local(const JobSpec& spec) {
+// edge_list: keep the mesh's edge list and the curve pieces in the result,
+// which only the cut reads.
+JobOutcome run_local(const JobSpec& spec, bool edge_list) {
   auto t0 = std::chrono::steady_clock::now();
   // An expression first: a typo should not wait for a large mesh.
   std::unique_ptr<Field> field;
@@ -605,6 +607,8 @@ JobOutcome run_local(const JobSpec& spec) {
   opts.find_hidden_components = spec.hidden_search;
   opts.hidden_search_reach = spec.hidden_search_reach;
   opts.threads = spec.threads;
+  opts.edge_list = edge_list;
+  opts.keep_pieces = edge_list;
 
   JobOutcome out;
   out.seconds_reading = seconds_since(t0);
@@ -1076,7 +1080,7 @@ int run_extract(const JobSpec& spec) {
   if (!spec.server.empty()) return run_extract_remote(spec);
   check_output_directory("--out", spec.out_path);
   if (!spec.stats_path.empty()) check_output_directory("--stats", spec.stats_path);
-  JobOutcome job = run_local(spec);
+  JobOutcome job = run_local(spec, /*edge_list=*/false);
   write_polylines_obj(job.result, spec.out_path);
   if (!spec.stats_path.empty()) write_stats_json(job.result, job.info, spec.stats_path);
   if (!spec.png_path.empty())
@@ -1096,7 +1100,7 @@ int run_slice(const JobSpec& spec) {
   if (!std::filesystem::is_directory(spec.out_dir))
     throw IoError("--out-dir: cannot create " + in_quotes(spec.out_dir));
   if (!spec.stats_path.empty()) check_output_directory("--stats", spec.stats_path);
-  JobOutcome job = run_local(spec);
+  JobOutcome job = run_local(spec, /*edge_list=*/true);
   CutOptions cut_opts;
   cut_opts.threads = spec.threads;
   CutResult cut = cut_mesh(job.mesh, job.result, *job.field, cut_opts);
