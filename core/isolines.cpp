@@ -238,6 +238,7 @@ struct Extraction {
   // Once the samples are taken, power needs the active edges only: their
   // ends and faces by rank replace the mesh-wide table (compact_edges).
   size_t num_edges = 0;
+  bool compact = false;  // compact_edges and compact_vertex_gradients apply
   bool edges_compact = false;
   std::vector<Edge> active_edge_ends;
   std::vector<uint32_t> active_edge_face;
@@ -755,9 +756,9 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
     sampled_edges = static_cast<size_t>(std::count(ex.edge_in_range.begin(), ex.edge_in_range.end(), 1));
   ex.evaluations += ex.nv + sampled_edges * n;
 
-  // The cut reads the whole edge list at the end, and the vertices with it;
-  // otherwise few vertices' gradients are read again.
-  if (ex.opts.method == IsolineMethod::power && !ex.opts.edge_list)
+  // A large mesh without the edge list (the cut's) keeps only the
+  // gradients read again (IsolineOptions::compact_from_faces).
+  if (ex.compact)
     compact_vertex_gradients(ex, isovalues, [&](size_t e) { return edge_hit.test(e) || edge_has_nan.test(e); });
 
   // Active edges: those of faces whose range holds an isovalue. PLM keeps
@@ -2261,6 +2262,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   st.faces = mesh.num_faces();
   st.vertices = ex.nv;
   st.edges = ex.num_edges = ex.et.num_edges();
+  ex.compact = opts.method == IsolineMethod::power && !opts.edge_list && mesh.num_faces() >= opts.compact_from_faces;
   st.degenerate_faces = ex.et.num_degenerate;
   ex.face_begin = std::min(opts.face_begin, mesh.num_faces());
   ex.face_end = std::min(opts.face_end, mesh.num_faces());
@@ -2288,9 +2290,8 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     }
   }
 
-  // The cut reads the whole edge list at the end; otherwise the active
-  // edges are all that is left to look at.
-  if (opts.method == IsolineMethod::power && !opts.edge_list) compact_edges(ex);
+  // Likewise, only the active edges are looked at again.
+  if (ex.compact) compact_edges(ex);
 
   // PLM: values at the interior grid nodes of every face, once.
   std::vector<double> plm_interior;

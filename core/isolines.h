@@ -105,6 +105,10 @@ struct IsolineOptions {
   /// Keep IsolineResult::pieces once they are chained into polylines.
   /// Cutting the mesh and merging shards read them; polylines do not.
   bool keep_pieces = true;
+  /// Without edge_list, meshes of at least this many faces keep only the
+  /// active edges and the vertex gradients read again once they are sampled
+  /// (a pass over the faces buys about 14 bytes a vertex and 4 an edge).
+  size_t compact_from_faces = size_t{1} << 18;
   /// Shard of a sharded job (core/shards.h): only faces in [face_begin,
   /// face_end) get curve pieces, and only their edges are sampled. Crossings
   /// stay canonical per edge, so shards over a partition of the faces merge

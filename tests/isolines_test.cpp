@@ -376,6 +376,7 @@ void expect_same_without_edge_list(const TriangleMesh& mesh, const std::string& 
   opts.edge_list = true;
   const IsolineResult full = run(mesh, expr, isos, opts);
   opts.edge_list = false;
+  opts.compact_from_faces = 0;  // however small the mesh
   const IsolineResult compact = run(mesh, expr, isos, opts);
   EXPECT_EQ(full.edges.size(), full.stats.edges);
   EXPECT_TRUE(compact.edges.empty());
