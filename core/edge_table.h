@@ -34,7 +34,7 @@ struct EdgeTable {
   std::vector<uint32_t> vertex_face;   ///< V: smallest non-degenerate face using the
                                        ///< vertex, kNoFace if none.
   std::vector<uint32_t> first_edge;    ///< V + 1: the edges whose smaller vertex is v
-                                       ///< are first_edge[v] .. first_edge[v + 1) - 1.
+                                       ///< are the ids in [first_edge[v], first_edge[v + 1]).
   std::vector<bool> degenerate;        ///< F: the face is skipped (zero area or
                                        ///< repeated corner).
   size_t num_degenerate = 0;
@@ -79,11 +79,10 @@ struct EdgeTable {
 };
 
 /// Builds the edge table in O(F) (plus small per-vertex sorts), with about
-/// 4 bytes a face edge of scratch besides the table (at most
-/// block_entries of them without face_edges, at one pass over the faces
-/// a block). A face is degenerate if
-/// two corners coincide by index or its area is zero relative to its longest
-/// edge; such faces get no edges and are counted. Throws InvalidInput if the
+/// 4 bytes a face edge of scratch besides the table (without face_edges, at
+/// most block_entries of them, for two passes over the faces a block). A
+/// face is degenerate if two corners coincide by index or its area is zero
+/// relative to its longest edge; such faces get no edges and are counted. Throws InvalidInput if the
 /// mesh has more than 2^32 / 3 - 1 faces (face edges are 32-bit ids).
 EdgeTable build_edge_table(const TriangleMesh& mesh, const EdgeTableOptions& options = {});
 

@@ -1219,6 +1219,23 @@ TEST(server, MessagesOverTheReceiveLimitAreRefused) {
   EXPECT_TRUE(server.wait_metric("isoslice_inflight_jobs", 0, 30s));
 }
 
+TEST(server, AnyReceiveWindowGivesTheSameResult) {
+  // A window far below one chunk (many flow-control updates per message) and
+  // gRPC's own bandwidth-delay window: the upload completes either way.
+  ServerProcess narrow({"--receive_window_bytes=65536"});
+  ServerProcess bdp({"--receive_window_bytes=0"});
+  const TriangleMesh mesh = make_icosphere(6);  // 81920 faces, about 2 MB on the wire
+  const auto msgs = job_messages(expression_header(mesh, "x + 0.3*y*z", {0.0, 0.25}), &mesh);
+  JobReply a = run_job(*narrow.stub(), msgs, 120s);
+  JobReply b = run_job(*bdp.stub(), msgs, 120s);
+  ASSERT_TRUE(a.status.ok()) << a.status.error_message();
+  ASSERT_TRUE(b.status.ok()) << b.status.error_message();
+  ASSERT_FALSE(a.polylines.empty());
+  ASSERT_EQ(a.polylines.size(), b.polylines.size());
+  for (size_t i = 0; i < a.polylines.size(); ++i)
+    EXPECT_TRUE(a.polylines[i].points == b.polylines[i].points) << "polyline " << i;
+}
+
 /// A Run call whose header (and optionally mesh) is sent but the stream is
 /// left open: admitted, holding its share, until finish().
 class OpenJob {
