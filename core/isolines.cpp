@@ -181,7 +181,14 @@ struct Extraction {
     return !nan_edges.empty() && std::binary_search(nan_edges.begin(), nan_edges.end(), e);
   }
 
-  double value(uint32_t id) const { return id < nv ? vertex_value[id] : steiner_value[id - nv]; }
+  double value(uint32_t id) const {
+    if (id >= nv) return steiner_value[id - nv];
+    assert(!value_kept.size() || value_kept.test(id));
+    return vertex_value[value_kept.size() ? value_kept.rank(id) : id];
+  }
+  // After compact_vertex_values: vertex_value holds only these vertices'
+  // values, by rank (empty: every vertex keeps its value).
+  RankedBits value_kept;
   Vec3 grad(uint32_t id) const {
     if (id >= nv) return to_vec3(steiner_grad[id - nv]);
     assert(!grad_kept.size() || grad_kept.test(id));
@@ -230,7 +237,7 @@ struct Extraction {
     for (auto* u : {&extra_edges, &extra_offset, &extra_ids, &active_faces, &active_face_edges, &nan_edges,
                     &active_edge_face})
       std::vector<uint32_t>().swap(*u);
-    for (auto* b : {&active_edges, &face_has_active_edge, &used_vertices, &grad_kept, &probe_candidate})
+    for (auto* b : {&active_edges, &face_has_active_edge, &used_vertices, &grad_kept, &probe_candidate, &value_kept})
       b->release();
     std::vector<double>().swap(extra_t);
     std::vector<Edge>().swap(active_edge_ends);
@@ -572,6 +579,32 @@ void compact_vertex_gradients(Extraction& ex, std::span<const double> isovalues,
   for (size_t v = keep.next(0); v < ex.nv; v = keep.next(v + 1)) kept.push_back(ex.vertex_grad[v]);
   ex.vertex_grad = std::move(kept);
   ex.grad_kept = std::move(keep);
+}
+
+// Power, before the isovalues, once the vertex gradients are compacted:
+// vertex values are read again only at the corners of faces with an active
+// edge (every face that can be crossed, lie at an isovalue, or hold a vertex
+// at one) and of the faces the hidden-loop search may probe. Every other
+// face has all its samples on one side of every isovalue, and the face
+// classification skips it before reading a value. A shard keeps every
+// value: it lists the vertices at an isovalue of the whole mesh.
+void compact_vertex_values(Extraction& ex) {
+  const size_t nf = ex.mesh.num_faces();
+  if (!ex.grad_kept.size() || ex.face_begin > 0 || ex.face_end < nf) return;
+  RankedBits keep;
+  keep.assign(ex.nv);
+  auto keep_corners = [&](size_t f) {
+    for (int k = 0; k < 3; ++k) keep.set(ex.mesh.corner(f, k));
+  };
+  for (uint32_t f : ex.active_faces) keep_corners(f);
+  if (ex.probe_candidate.size())
+    for (size_t f = ex.probe_candidate.next(0); f < nf; f = ex.probe_candidate.next(f + 1)) keep_corners(f);
+  keep.count();
+  std::vector<double> kept;
+  kept.reserve(keep.members());
+  for (size_t v = keep.next(0); v < ex.nv; v = keep.next(v + 1)) kept.push_back(ex.vertex_value[v]);
+  ex.vertex_value = std::move(kept);
+  ex.value_kept = std::move(keep);
 }
 
 // Samples f in two passes so that memory stays proportional to the curve,
@@ -974,6 +1007,8 @@ IsoCrossings find_crossings(Extraction& ex, double c) {
 
   for (size_t v = 0; v < ex.nv; ++v) {
     if (!ex.vertex_used(v)) continue;
+    // A vertex at c is a corner of faces with an active edge: kept.
+    if (ex.value_kept.size() && !ex.value_kept.test(v)) continue;
     double s = ex.value(v) - c;
     if (std::isfinite(s) && sign_of(s, ztol) == 0) {
       out.vertices_at_c.push_back(static_cast<uint32_t>(v));
@@ -2291,7 +2326,10 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   }
 
   // Likewise, only the active edges are looked at again.
-  if (ex.compact) compact_edges(ex);
+  if (ex.compact) {
+    compact_edges(ex);
+    compact_vertex_values(ex);
+  }
 
   // PLM: values at the interior grid nodes of every face, once.
   std::vector<double> plm_interior;
@@ -2344,6 +2382,11 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
           FaceKinds& kf = kinds[b / kKindChunk];
           for (size_t f = b; f < e; ++f) {
             if (ex.et.degenerate[f] || (!face_nan.empty() && face_nan[f]) || !ex.face_in_range(f))
+              continue;
+            // Without an active edge a face lies on one side of c; only a
+            // probe candidate is looked at (compact_vertex_values).
+            if (ex.value_kept.size() && !ex.face_has_active_edge.test(f) &&
+                !(ex.probe_candidate.size() && ex.probe_candidate.test(f)))
               continue;
             bool pos = false, neg = false;
             for (int k = 0; k < 3; ++k) {
