@@ -292,12 +292,14 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
   opts.pool = &pool;
   opts.cancel = &cancel;
   // A large mesh's extraction hands back what it freed before its sampling
-  // and before each isovalue: that scratch sits freed in the arenas of the
-  // threads that used it, where the next phase does not reuse all of it, and
-  // the process keeps freed memory (retain_freed_memory).
+  // and before its first isovalue: the edge table's and the sampling's
+  // scratch sits freed in the arenas of the threads that used it, where the
+  // next phase does not reuse all of it, and the process keeps freed memory
+  // (retain_freed_memory). Isovalues reuse each other's scratch; a trim
+  // before each one saved nothing more and cost 10% of the job in refaults.
   const bool large = wire::mesh_bytes(mesh) >= kReleaseAfterReceiveBytes;
   opts.progress = [&sink, large](IsolinePhase phase, size_t done, size_t total) {
-    if (large && (phase == IsolinePhase::sampling || phase == IsolinePhase::crossings)) {
+    if (large && (phase == IsolinePhase::sampling || (phase == IsolinePhase::crossings && done == 0))) {
       release_freed_memory();
     }
     if (phase != IsolinePhase::done) sink.progress(phase_name(phase), done, total);
