@@ -535,6 +535,23 @@ bool prefilter_rules_out(const Extraction& ex, size_t f, double c) {
   return gap > ex.opts.hidden_search_reach * std::sqrt(edge2) * std::sqrt(slope2);
 }
 
+// Marks face f's corners.
+void set_corners(RankedBits& bits, const TriangleMesh& mesh, size_t f) {
+  for (int k = 0; k < 3; ++k) bits.set(mesh.corner(f, k));
+}
+
+// Keeps the entries of a per-vertex array for the members only, in order;
+// `kept` becomes the (counted) set, so that rank() finds them.
+template <class T>
+void keep_members(std::vector<T>& per_vertex, RankedBits& members, RankedBits& kept) {
+  members.count();
+  std::vector<T> out;
+  out.reserve(members.members());
+  for (size_t v = members.next(0); v < per_vertex.size(); v = members.next(v + 1)) out.push_back(per_vertex[v]);
+  per_vertex = std::move(out);
+  kept = std::move(members);
+}
+
 // Power, right after pass 1: vertex gradients are read again only at the
 // corners of faces with an edge whose range holds an isovalue (`hit`; the
 // crossed faces, and the ends of every edge that gets samples, are among
@@ -557,28 +574,20 @@ void compact_vertex_gradients(Extraction& ex, std::span<const double> isovalues,
       const Edge edg = ex.edge(e);
       on_hit.set(edg.v0), on_hit.set(edg.v1);
     }
-  auto keep_corners = [&](size_t f) {
-    for (int k = 0; k < 3; ++k) keep.set(ex.mesh.corner(f, k));
-  };
   if (search_loops) ex.probe_candidate.assign(nf);
   for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
     if (ex.et.degenerate[f]) continue;
     const int corners = on_hit.test(ex.mesh.corner(f, 0)) + on_hit.test(ex.mesh.corner(f, 1)) +
                         on_hit.test(ex.mesh.corner(f, 2));
-    if (corners >= 2) keep_corners(f);
+    if (corners >= 2) set_corners(keep, ex.mesh, f);
     if (!search_loops) continue;
     bool candidate = false;
     for (double c : isovalues) candidate |= !prefilter_rules_out(ex, f, c);
     if (!candidate) continue;
     ex.probe_candidate.set(f);
-    keep_corners(f);
+    set_corners(keep, ex.mesh, f);
   }
-  keep.count();
-  std::vector<Vec3f> kept;
-  kept.reserve(keep.members());
-  for (size_t v = keep.next(0); v < ex.nv; v = keep.next(v + 1)) kept.push_back(ex.vertex_grad[v]);
-  ex.vertex_grad = std::move(kept);
-  ex.grad_kept = std::move(keep);
+  keep_members(ex.vertex_grad, keep, ex.grad_kept);
 }
 
 // Power, before the isovalues, once the vertex gradients are compacted:
@@ -593,18 +602,11 @@ void compact_vertex_values(Extraction& ex) {
   if (!ex.grad_kept.size() || ex.face_begin > 0 || ex.face_end < nf) return;
   RankedBits keep;
   keep.assign(ex.nv);
-  auto keep_corners = [&](size_t f) {
-    for (int k = 0; k < 3; ++k) keep.set(ex.mesh.corner(f, k));
-  };
-  for (uint32_t f : ex.active_faces) keep_corners(f);
+  for (uint32_t f : ex.active_faces) set_corners(keep, ex.mesh, f);
   if (ex.probe_candidate.size())
-    for (size_t f = ex.probe_candidate.next(0); f < nf; f = ex.probe_candidate.next(f + 1)) keep_corners(f);
-  keep.count();
-  std::vector<double> kept;
-  kept.reserve(keep.members());
-  for (size_t v = keep.next(0); v < ex.nv; v = keep.next(v + 1)) kept.push_back(ex.vertex_value[v]);
-  ex.vertex_value = std::move(kept);
-  ex.value_kept = std::move(keep);
+    for (size_t f = ex.probe_candidate.next(0); f < nf; f = ex.probe_candidate.next(f + 1))
+      set_corners(keep, ex.mesh, f);
+  keep_members(ex.vertex_value, keep, ex.value_kept);
 }
 
 // Samples f in two passes so that memory stays proportional to the curve,
