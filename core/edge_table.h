@@ -4,6 +4,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cassert>
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -52,6 +53,7 @@ struct EdgeTable {
   /// The edge between vertices a and b, kNoFace if there is none: a scan
   /// of the smaller vertex's few edges.
   uint32_t find_edge(const TriangleMesh& mesh, uint32_t a, uint32_t b) const {
+    assert(first_edge.size() > std::max(a, b) && "first_edge released: see index_by_vertex");
     const uint32_t lo = std::min(a, b), hi = std::max(a, b);
     for (uint32_t e = first_edge[lo]; e < first_edge[lo + 1]; ++e) {
       const uint32_t v1 = edge(mesh, e).v1;
