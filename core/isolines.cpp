@@ -1,9 +1,9 @@
 #include "core/isolines.h"
 
 #include <algorithm>
-#include <cassert>
 #include <array>
 #include <atomic>
+#include <cassert>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -245,7 +245,7 @@ struct Extraction {
   // Once the samples are taken, power needs the active edges only: their
   // ends and faces by rank replace the mesh-wide table (compact_edges).
   size_t num_edges = 0;
-  bool compact = false;  // compact_edges and compact_vertex_gradients apply
+  bool compact = false;  // compact_edges and the vertex compactions apply
   bool edges_compact = false;
   std::vector<Edge> active_edge_ends;
   std::vector<uint32_t> active_edge_face;
@@ -465,25 +465,33 @@ double hermite_turning_point(double fa, double fb, double da, double db, double&
   return u;
 }
 
-// The faces in [begin, end) with an edge for which `marked` holds, with
-// their edge ids (3 a face) when the table keeps none. Such a face has two
-// corners on that edge, so only faces with two corners on marked edges are
-// looked up.
+// The ends of the edges for which `marked` holds.
 template <class Marked>
-void faces_with_marked_edge(const Extraction& ex, size_t begin, size_t end, Marked marked,
-                            std::vector<uint32_t>& faces, std::vector<uint32_t>* face_edges) {
-  RankedBits on_marked;
-  on_marked.assign(ex.nv);
+RankedBits ends_of_marked_edges(const Extraction& ex, Marked marked) {
+  RankedBits ends;
+  ends.assign(ex.nv);
   for (size_t e = 0; e < ex.num_edges; ++e)
     if (marked(e)) {
       const Edge edg = ex.edge(e);
-      on_marked.set(edg.v0), on_marked.set(edg.v1);
+      ends.set(edg.v0), ends.set(edg.v1);
     }
+  return ends;
+}
+
+// How many of face f's corners are in `bits`.
+int corners_in(const RankedBits& bits, const TriangleMesh& mesh, size_t f) {
+  return bits.test(mesh.corner(f, 0)) + bits.test(mesh.corner(f, 1)) + bits.test(mesh.corner(f, 2));
+}
+
+// The faces in [begin, end) with an edge for which `marked` holds, with
+// their edge ids (3 a face) when the table keeps none. Such a face has two
+// corners on that edge (`ends`, from ends_of_marked_edges), so only faces
+// with two corners there are looked up.
+template <class Marked>
+void faces_with_marked_edge(const Extraction& ex, size_t begin, size_t end, Marked marked, const RankedBits& ends,
+                            std::vector<uint32_t>& faces, std::vector<uint32_t>* face_edges) {
   for (size_t f = begin; f < end; ++f) {
-    if (ex.et.degenerate[f]) continue;
-    const int corners = on_marked.test(ex.mesh.corner(f, 0)) + on_marked.test(ex.mesh.corner(f, 1)) +
-                        on_marked.test(ex.mesh.corner(f, 2));
-    if (corners < 2) continue;
+    if (ex.et.degenerate[f] || corners_in(ends, ex.mesh, f) < 2) continue;
     uint32_t ids[3];
     bool any = false;
     for (int k = 0; k < 3; ++k) any |= marked(ids[k] = ex.et.face_edge(ex.mesh, f, k));
@@ -499,8 +507,9 @@ void faces_with_marked_edge(const Extraction& ex, size_t begin, size_t end, Mark
 void keep_active_face_edges(Extraction& ex) {
   const size_t nf = ex.mesh.num_faces();
   if (ex.opts.method == IsolineMethod::plm) return;
-  faces_with_marked_edge(
-      ex, 0, nf, [&](uint32_t e) { return ex.active_edges.test(e); }, ex.active_faces, &ex.active_face_edges);
+  auto active = [&](uint32_t e) { return ex.active_edges.test(e); };
+  faces_with_marked_edge(ex, 0, nf, active, ends_of_marked_edges(ex, active), ex.active_faces,
+                         &ex.active_face_edges);
   ex.face_has_active_edge.assign(nf);
   for (uint32_t f : ex.active_faces) ex.face_has_active_edge.set(f);
   ex.face_has_active_edge.count();
@@ -557,29 +566,20 @@ void keep_members(std::vector<T>& per_vertex, RankedBits& members, RankedBits& k
 // crossed faces, and the ends of every edge that gets samples, are among
 // them) and of faces the hidden-loop search may probe, those the prefilter
 // keeps for some isovalue. Only those keep theirs, before pass 2 adds its
-// samples. A face with a hit edge has two corners on it, so the faces with
-// two corners on hit edges are kept: a superset, found without edge ids.
-// With the search over every face (reach 0), or over every edge (no
+// samples. A face with a hit edge has two corners on it (`hit_ends`), so
+// the faces with two corners there are kept: a superset, found without edge
+// ids. With the search over every face (reach 0), or over every edge (no
 // samples: add_hidden_crossing_samples), all are kept.
-template <class Hit>
-void compact_vertex_gradients(Extraction& ex, std::span<const double> isovalues, Hit hit) {
+void compact_vertex_gradients(Extraction& ex, std::span<const double> isovalues, const RankedBits& hit_ends) {
   const bool search_loops = ex.opts.find_hidden_components;
   if (search_loops && (!(ex.opts.hidden_search_reach > 0) || ex.per_edge == 0)) return;
   const size_t nf = ex.mesh.num_faces();
-  RankedBits on_hit, keep;
-  on_hit.assign(ex.nv);
+  RankedBits keep;
   keep.assign(ex.nv);
-  for (size_t e = 0; e < ex.num_edges; ++e)
-    if (hit(e)) {
-      const Edge edg = ex.edge(e);
-      on_hit.set(edg.v0), on_hit.set(edg.v1);
-    }
   if (search_loops) ex.probe_candidate.assign(nf);
   for (size_t f = ex.face_begin; f < ex.face_end; ++f) {
     if (ex.et.degenerate[f]) continue;
-    const int corners = on_hit.test(ex.mesh.corner(f, 0)) + on_hit.test(ex.mesh.corner(f, 1)) +
-                        on_hit.test(ex.mesh.corner(f, 2));
-    if (corners >= 2) set_corners(keep, ex.mesh, f);
+    if (corners_in(hit_ends, ex.mesh, f) >= 2) set_corners(keep, ex.mesh, f);
     if (!search_loops) continue;
     bool candidate = false;
     for (double c : isovalues) candidate |= !prefilter_rules_out(ex, f, c);
@@ -791,11 +791,6 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
     sampled_edges = static_cast<size_t>(std::count(ex.edge_in_range.begin(), ex.edge_in_range.end(), 1));
   ex.evaluations += ex.nv + sampled_edges * n;
 
-  // A large mesh without the edge list (the cut's) keeps only the
-  // gradients read again (IsolineOptions::compact_from_faces).
-  if (ex.compact)
-    compact_vertex_gradients(ex, isovalues, [&](size_t e) { return edge_hit.test(e) || edge_has_nan.test(e); });
-
   // Active edges: those of faces whose range holds an isovalue. PLM keeps
   // every edge, since its interior grid can hold loops the edges miss.
   ex.active_edges.assign(ne);
@@ -804,11 +799,14 @@ void sample_field(Extraction& ex, std::span<const double> isovalues, size_t& nan
     for (size_t e = 0; e < ne; ++e)
       if (ex.edge_ok(e)) activate(e);
   } else {
-    if (ex.et.face_edges.empty()) ex.et.index_by_vertex(ex.mesh);
+    auto marked = [&](size_t e) { return edge_hit.test(e) || edge_has_nan.test(e); };
+    const RankedBits hit_ends = ends_of_marked_edges(ex, marked);
+    // A large mesh without the edge list (the cut's) keeps only the
+    // gradients read again (IsolineOptions::compact_from_faces).
+    if (ex.compact) compact_vertex_gradients(ex, isovalues, hit_ends);
+    ex.et.index_by_vertex(ex.mesh);  // power keeps no face edges
     std::vector<uint32_t> hit_faces, hit_face_edges;
-    faces_with_marked_edge(
-        ex, ex.face_begin, ex.face_end, [&](uint32_t e) { return edge_hit.test(e) || edge_has_nan.test(e); }, hit_faces,
-        &hit_face_edges);
+    faces_with_marked_edge(ex, ex.face_begin, ex.face_end, marked, hit_ends, hit_faces, &hit_face_edges);
     for (uint32_t e : hit_face_edges) activate(e);
   }
   for (size_t e = edge_has_nan.next(0); e < ne; e = edge_has_nan.next(e + 1))
