@@ -465,6 +465,7 @@ void read_stats(const v1::JobSummary& s, JobResult& r) {
   st.seconds.power_diagram = m.seconds_power_diagram();
   st.seconds.refinement = m.seconds_refinement();
   st.seconds.chaining = m.seconds_chaining();
+  st.seconds.triangulation_cpu = m.seconds_triangulation_cpu();
   st.seconds.total = m.seconds_total();
 }
 

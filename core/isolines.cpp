@@ -1244,6 +1244,7 @@ void pair_adjacent(const FaceWork& w, std::vector<std::pair<int, int>>& pairs) {
 struct FaceResult {
   std::vector<CurvePiece> pieces;
   size_t interior_loops = 0;
+  double triangulation_seconds = 0;  // in CGAL (PowerChains::triangulation_seconds)
 };
 
 // Radius (estimated distance to the isoline) of every boundary site, from
@@ -1354,6 +1355,7 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
                 std::span<const HiddenSite> hidden, FaceWork& w, FaceResult& out) {
   build_boundary(ex, cr, f, c, w);
   out.pieces.clear();
+  out.triangulation_seconds = 0;
   if (w.events.empty() && hidden.empty()) return;
   const FaceFrame fr = face_frame(ex.mesh, f);
   const uint32_t m = static_cast<uint32_t>(w.site_item.size());
@@ -1439,18 +1441,21 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   auto build = [&]() {
     if (!stride && weight_scale == 1.0) {
       power_bisector_chains(sites, pco, w.power, pc);  // the common case: no copy
+      out.triangulation_seconds += pc.triangulation_seconds;
     } else {
       scaled.clear();
       for (size_t i = 0; i < sites.size(); ++i)
         if (i >= keep.size() || keep[i]) scaled.push_back(sites[i]);
       for (PowerSite& st : scaled) st.weight *= weight_scale;
       power_bisector_chains(scaled, pco, w.power, pc);
+      out.triangulation_seconds += pc.triangulation_seconds;
     }
     while (ambiguous && (pc.hidden_sites > 0 || !pc.ok) && weight_scale > 0) {
       weight_scale = weight_scale > 0.01 ? weight_scale * 0.25 : 0.0;
       scaled = sites;
       for (PowerSite& st : scaled) st.weight *= weight_scale;
       power_bisector_chains(scaled, pco, w.power, pc);
+      out.triangulation_seconds += pc.triangulation_seconds;
     }
   };
   // A region of one sign can join two boundary intervals through a channel
@@ -2518,6 +2523,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     for (FaceResult& fr : face_results) {
       if (!fr.pieces.empty()) ++st.crossed_faces;
       if (opts.method == IsolineMethod::power) st.hidden_components += fr.interior_loops;
+      st.seconds.triangulation_cpu += fr.triangulation_seconds;
       for (CurvePiece& p : fr.pieces) pieces.push_back(std::move(p));
     }
     face_results.clear();

@@ -179,9 +179,12 @@ struct IsolineStats {
                                  ///< (first order: |f - c| / |grad_t f| along segments).
   /// In-process compute time per phase. topology: validation and the edge
   /// table (a property of the mesh alone); total includes every phase.
+  /// triangulation_cpu: CPU time inside CGAL's Regular_triangulation_2
+  /// (inserting the sites and releasing the triangulation), summed over the
+  /// threads; the power_diagram phase's wall time includes it.
   struct Seconds {
     double topology = 0, sampling = 0, crossings = 0, power_diagram = 0, refinement = 0, chaining = 0,
-           total = 0;
+           total = 0, triangulation_cpu = 0;
   } seconds;
 };
 

@@ -465,6 +465,7 @@ std::string stats_json(const IsolineResult& r, const StatsInfo& info) {
   w.key("refinement").value(st.seconds.refinement);
   w.key("chaining").value(st.seconds.chaining);
   w.key("total").value(st.seconds.total);
+  w.key("triangulation_cpu").value(st.seconds.triangulation_cpu);
   w.end_object();
 
   w.key("e_avg").value(st.e_avg);

@@ -9,7 +9,9 @@
 #include <CGAL/Triangulation_vertex_base_with_info_2.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <optional>
 #include <tuple>
 
 namespace isoslice {
@@ -241,6 +243,7 @@ void power_bisector_chains(std::span<const PowerSite> sites, const PowerChainOpt
   out.ok = false;
   out.chains.clear(), out.points.clear(), out.hull_edges.clear(), out.same_sign_chords.clear();
   out.hidden_sites = 0;
+  out.triangulation_seconds = 0;
   PowerWorkspace::Scratch& ws = *workspace.scratch_;
   std::vector<Rt::Weighted_point>& wp = ws.wp;
   wp.clear();
@@ -249,7 +252,10 @@ void power_bisector_chains(std::span<const PowerSite> sites, const PowerChainOpt
   uint32_t lead = 0;  // leading boundary sites (power_face lists them first, in ccw order)
   while (lead < sites.size() && sites[lead].boundary_index != PowerSite::kInteriorSite) ++lead;
   const bool interior = lead < sites.size();
-  Rt rt;
+  const auto t_start = std::chrono::steady_clock::now();
+  // The triangulation is released (and timed) before the walk.
+  std::optional<Rt> rt_storage(std::in_place);
+  Rt& rt = *rt_storage;
   // Boundary sites come in ccw order around a convex polygon. Three spread
   // along it go first; then each next site lies just outside the hull, by the
   // one inserted before it, which is the hint: every location is a step or
@@ -274,8 +280,14 @@ void power_bisector_chains(std::span<const PowerSite> sites, const PowerChainOpt
   }
   for (uint32_t i = next; i < sites.size(); ++i) insert(i);
   out.hidden_sites = rt.number_of_hidden_vertices();
-  if (rt.dimension() < 2) return;
-  flatten(rt, ws.tri);
+  const bool planar = rt.dimension() == 2;
+  const auto t_built = std::chrono::steady_clock::now();
+  if (planar) flatten(rt, ws.tri);  // ours, not timed as CGAL's
+  const auto t_flat = std::chrono::steady_clock::now();
+  rt_storage.reset();
+  const auto t_end = std::chrono::steady_clock::now();
+  out.triangulation_seconds = std::chrono::duration<double>((t_built - t_start) + (t_end - t_flat)).count();
+  if (!planar) return;
   walk_chains(sites, ws, interior, opts, out);
 }
 

@@ -48,6 +48,9 @@ struct PowerChains {
     return std::span<const Vec2>(points).subspan(ch.point_begin, ch.point_end - ch.point_begin);
   }
   size_t hidden_sites = 0;  ///< Sites whose power cell is empty.
+  /// Time spent in CGAL building the regular triangulation (site insertion
+  /// and its release), for the extraction's stats.
+  double triangulation_seconds = 0;
   /// Every hull edge of the triangulation as (first, second) boundary indices
   /// in counter-clockwise order, sorted by first; a hull edge skips the hidden
   /// sites between. Open chains come in the same order of their entry edges.

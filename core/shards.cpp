@@ -216,6 +216,7 @@ IsolineResult merge_isoline_shards(std::vector<IsolineResult> shards) {
       a.refinement = std::max(a.refinement, b.refinement);
       a.chaining = std::max(a.chaining, b.chaining);
       a.total = std::max(a.total, b.total);
+      a.triangulation_cpu += b.triangulation_cpu;  // CPU time: the shards' add up
     }
     st.nan_faces.insert(st.nan_faces.end(), s.nan_faces.begin(), s.nan_faces.end());
     weighted += s.e_avg * static_cast<double>(s.points);

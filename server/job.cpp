@@ -181,6 +181,7 @@ void fill_stats(const IsolineStats& st, v1::ExtractionStats& m) {
   m.set_seconds_refinement(st.seconds.refinement);
   m.set_seconds_chaining(st.seconds.chaining);
   m.set_seconds_total(st.seconds.total);
+  m.set_seconds_triangulation_cpu(st.seconds.triangulation_cpu);
 }
 
 }  // namespace

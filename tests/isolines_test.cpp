@@ -242,6 +242,20 @@ TEST(Isolines, SeveralIsovaluesShareOneSampling) {
   for (size_t i = 0; i < mid->points.size(); ++i) EXPECT_TRUE(mid->points[i] == one.polylines[0].points[i]);
 }
 
+TEST(Isolines, TriangulationTimeIsReportedForPowerOnly) {
+  TriangleMesh sphere = make_icosphere(3);
+  IsolineOptions opts;
+  opts.threads = 1;
+  IsolineResult power = run(sphere, "z", {0.2}, opts);
+  ASSERT_GT(power.stats.crossed_faces, 0u);
+  EXPECT_GT(power.stats.seconds.triangulation_cpu, 0);
+  // One thread: CGAL's time lies inside the power-diagram phase.
+  EXPECT_LE(power.stats.seconds.triangulation_cpu, power.stats.seconds.power_diagram);
+  opts.method = IsolineMethod::plm;
+  IsolineResult plm = run(sphere, "z", {0.2}, opts);
+  EXPECT_EQ(plm.stats.seconds.triangulation_cpu, 0);
+}
+
 TEST(Isolines, RefinedPointsLieOnTheIsoline) {
   TriangleMesh sphere = make_icosphere(3);
   for (const char* fn : {"torus", "bean", "klein", "conic", "quatrefoil"}) {

@@ -365,6 +365,7 @@ TEST(StatsJson, HasEveryKeyAndIsValid) {
                           "refinement",
                           "chaining",
                           "total",
+                          "triangulation_cpu",
                           "e_avg",
                           "e_max",
                           "distance_bound",

@@ -224,11 +224,13 @@ struct Run {
   IsolineOptions opts;
   IsolineStats last;  // stats of the last run (counts, errors: deterministic)
   std::vector<double> topology, sampling, crossings, power_diagram, refinement, chaining, total;
+  std::vector<double> triangulation_cpu;  // CGAL's share, CPU seconds over all threads
   std::string error;  // non-empty if extraction threw
 
   bool ok() const { return error.empty() && !total.empty(); }
   void clear_times() {
-    for (auto* v : {&topology, &sampling, &crossings, &power_diagram, &refinement, &chaining, &total})
+    for (auto* v : {&topology, &sampling, &crossings, &power_diagram, &refinement, &chaining, &total,
+                    &triangulation_cpu})
       v->clear();
   }
   void add(const IsolineStats& s) {
@@ -237,6 +239,7 @@ struct Run {
     sampling.push_back(s.seconds.sampling);
     crossings.push_back(s.seconds.crossings);
     power_diagram.push_back(s.seconds.power_diagram);
+    triangulation_cpu.push_back(s.seconds.triangulation_cpu);
     refinement.push_back(s.seconds.refinement);
     chaining.push_back(s.seconds.chaining);
     total.push_back(s.seconds.total);
@@ -690,18 +693,21 @@ Table sampling_table(const std::vector<CaseResult>& results) {
   t.title = "sampling alone (N=10) vs total extraction (power N=10)";
   t.headers = {"mesh", "function", "c", "V", "E", "points (V+N*E)", "ms eval only",
                "ms core sampling phase", "ms topology", "ms total", "total/eval",
-               "(total - topology)/eval", "target <= 3"};
+               "(total - topology)/eval", "target <= 3", "ms CGAL RT2 (CPU)",
+               "floor (eval + RT2/threads)/eval"};
   for (const CaseResult& cr : results) {
     if (!cr.error.empty() || !cr.runs[kPow10].ok()) continue;
     const Run& r = cr.runs[kPow10];
     double eval = median(cr.sampling_alone), total = median(r.total);
     double topo = median(r.topology);
     double q = total / eval, q_no_topology = (total - topo) / eval;
+    const double rt2 = median(r.triangulation_cpu);
+    const double floor_q = (eval + rt2 / std::max(1u, r.last.threads)) / eval;
     t.rows.push_back({text(cr.cs.mesh), text(cr.cs.func), {num_label(cr.cs.c), cr.cs.c},
                       count(cr.steiner.vertices), count(cr.steiner.edges),
                       count(cr.steiner.points.size()), ms(eval), ms(median(r.sampling)),
                       ms(topo), ms(total), ratio(q), ratio(q_no_topology),
-                      text(q_no_topology <= 3 ? "yes" : "NO")});
+                      text(q_no_topology <= 3 ? "yes" : "NO"), ms(rt2), ratio(floor_q)});
   }
   t.notes.push_back(
       "eval only: value+gradient at the V + N*E Steiner points, 1024 points per parallel_for "
@@ -709,6 +715,12 @@ Table sampling_table(const std::vector<CaseResult>& results) {
       "target compares it with the extraction less its topology phase (mesh validation and "
       "edge table), which the eval-only figure does not include either; total/eval is the "
       "ratio with topology included.");
+  t.notes.push_back(
+      "ms CGAL RT2: CPU time inside CGAL's Regular_triangulation_2 (inserting each crossed "
+      "face's sites, releasing the triangulation), summed over the threads. The extraction "
+      "evaluates f at every point the eval-only figure does and triangulates every crossed "
+      "face, so (eval + RT2 / threads) / eval bounds its ratio from below, whatever the rest "
+      "of the pipeline costs.");
   return t;
 }
 
