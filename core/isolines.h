@@ -87,7 +87,11 @@ struct IsolineOptions {
   double corner_angle_degrees = 35; ///< A turn sharper than this marks a corner candidate.
   bool find_hidden_components = true;  ///< Look for loops inside triangles and curves that
                                        ///< leave and re-enter an edge between two samples.
-  int hidden_search_depth = 4;      ///< Subdivision depth of that search.
+  int hidden_search_depth = 8;      ///< Subdivision depth of that search. Parts that the
+                                    ///< bound cannot decide are thin strips along the
+                                    ///< curve, so each level adds few: 8 levels cost 10-60%
+                                    ///< more bounds than 4 and decide nearly every face
+                                    ///< that 4 left unresolved (holes.off: 146 -> 0).
   double hidden_search_reach = 4;   ///< Faces whose corners all differ from c by more than
                                     ///< reach * longest edge * max |grad f| at the corners are
                                     ///< not searched. 0 = search every face (slower; then the
