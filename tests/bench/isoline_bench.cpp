@@ -6,7 +6,7 @@
 // core's own statistics (|f - c| along the output segments, paper 4.1).
 //
 // Usage: isoslice-bench [--data DIR] [--threads T] [--repeat N] [--quick]
-//                       [--cases all|table2|table3|speed|fields|cut] [--json FILE]
+//                       [--cases all|table2|table3|speed|large|fields|cut] [--json FILE]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -64,7 +64,7 @@ struct Args {
   if (msg) std::fprintf(stderr, "isoslice-bench: %s\n", msg);
   std::fprintf(stderr,
                "usage: isoslice-bench [--data DIR] [--threads T] [--repeat N] [--quick]\n"
-               "                      [--cases all|table2|table3|speed|fields|cut] [--json FILE]\n");
+               "                      [--cases all|table2|table3|speed|large|fields|cut] [--json FILE]\n");
   std::exit(msg ? 2 : 0);
 }
 
@@ -98,7 +98,7 @@ Args parse_args(int argc, char** argv) {
     } else if (s == "--cases") {
       a.cases = value();
       if (a.cases != "all" && a.cases != "table2" && a.cases != "table3" && a.cases != "speed" &&
-          a.cases != "fields" && a.cases != "cut")
+          a.cases != "large" && a.cases != "fields" && a.cases != "cut")
         usage(("--cases: unknown group '" + a.cases + "'").c_str());
     } else if (s == "--json") {
       a.json = value();
@@ -578,6 +578,38 @@ class Bench {
     return cr;
   }
 
+  // The speed ratio on a large generated mesh with a sparse curve: a torus
+  // of 1M faces (quick: 250K) and f = sin(3x) + cos(3y) - z at c = 0, as
+  // the service's benchmarks use, extracted as the CLI does (no edge list,
+  // no pieces). Extraction and eval-only alternate run by run.
+  CaseResult bench_large() {
+    CaseResult cr;
+    const int nu = args_.quick ? 500 : 1000, nv = nu / 2;
+    cr.cs.mesh = "torus " + std::to_string(nu) + "x" + std::to_string(nv) + " (generated)";
+    cr.cs.func = "sin(3*x) + cos(3*y) - z";
+    cr.cs.c = 0;
+    const TriangleMesh mesh = make_torus(0.6, 0.25, nu, nv);
+    const Field& field = res_.field(cr.cs.func);
+    cr.faces = mesh.num_faces();
+    cr.runs.resize(kRunCount);
+    IsolineOptions o = power_opts(10, args_.threads);
+    o.edge_list = false;
+    o.keep_pieces = false;
+    Run& r = cr.runs[kPow10] = make_run("power", o);
+    cr.steiner = steiner_points(mesh, 10);
+    std::vector<double> vals;
+    std::vector<Vec3> grads;
+    run_once(r, mesh, field, cr.cs.c);  // warm-up
+    time_sampling(field, cr.steiner, vals, grads, args_.threads);
+    r.clear_times();
+    for (int k = 0; k < args_.repeat; ++k) {
+      run_once(r, mesh, field, cr.cs.c);
+      cr.sampling_alone.push_back(time_sampling(field, cr.steiner, vals, grads, args_.threads));
+    }
+    progress(cr.cs, "done");
+    return cr;
+  }
+
   // Speed target: median of >= 7 runs after one warm-up, 1 and 2 threads.
   struct SpeedRow {
     Case cs;
@@ -688,10 +720,11 @@ Table accuracy_table(const std::string& title, const std::vector<CaseResult>& re
   return t;
 }
 
-Table sampling_table(const std::vector<CaseResult>& results) {
+Table sampling_table(const std::vector<CaseResult>& results,
+                     const std::string& title = "sampling alone (N=10) vs total extraction (power N=10)") {
   Table t;
-  t.title = "sampling alone (N=10) vs total extraction (power N=10)";
-  t.headers = {"mesh", "function", "c", "V", "E", "points (V+N*E)", "ms eval only",
+  t.title = title;
+  t.headers = {"mesh", "function", "c", "V", "E", "crossed faces", "points (V+N*E)", "ms eval only",
                "ms core sampling phase", "ms topology", "ms total", "total/eval",
                "(total - topology)/eval", "target <= 3", "ms CGAL RT2 (CPU)",
                "floor (eval + RT2/threads)/eval"};
@@ -705,7 +738,7 @@ Table sampling_table(const std::vector<CaseResult>& results) {
     const double floor_q = (eval + rt2 / std::max(1u, r.last.threads)) / eval;
     t.rows.push_back({text(cr.cs.mesh), text(cr.cs.func), {num_label(cr.cs.c), cr.cs.c},
                       count(cr.steiner.vertices), count(cr.steiner.edges),
-                      count(cr.steiner.points.size()), ms(eval), ms(median(r.sampling)),
+                      count(r.last.crossed_faces), count(cr.steiner.points.size()), ms(eval), ms(median(r.sampling)),
                       ms(topo), ms(total), ratio(q), ratio(q_no_topology),
                       text(q_no_topology <= 3 ? "yes" : "NO"), ms(rt2), ratio(floor_q)});
   }
@@ -1059,6 +1092,7 @@ int main(int argc, char** argv) {
   const bool do2 = args.cases == "all" || args.cases == "table2";
   const bool do3 = args.cases == "all" || args.cases == "table3";
   const bool dos = args.cases == "all" || args.cases == "speed";
+  const bool dol = args.cases == "all" || args.cases == "large";
   const bool dof = args.cases == "all" || args.cases == "fields";
   const bool doc = args.cases == "all" || args.cases == "cut";
 
@@ -1119,6 +1153,17 @@ int main(int argc, char** argv) {
     }
     const int reps = args.quick && !args.repeat_given ? 3 : std::max(7, args.repeat);
     Table t = speed_table(rows, reps);
+    print_table(stdout, t);
+    tables.push_back(std::move(t));
+  }
+  if (dol) {
+    Table t = sampling_table({bench.bench_large()},
+                             "sampling alone vs total extraction on a large mesh (power N=10)");
+    t.notes.push_back(
+        "A sparse curve on a large mesh (under 1% of the faces crossed): the evaluation "
+        "dominates, where on bear.off (2-3% crossed) and holes.off (up to 6%) CGAL's "
+        "triangulations do. "
+        "Extracted without the edge list and the pieces, as the CLI and the service do.");
     print_table(stdout, t);
     tables.push_back(std::move(t));
   }
