@@ -104,8 +104,9 @@ const char* parse_int(const char* p, const char* end, int64_t& out) {
 /// A read position in a text file that knows its line number.
 class TextCursor {
  public:
-  TextCursor(std::string_view data, const std::string& name)
-      : p_(data.data()), end_(data.data() + data.size()), name_(name) {}
+  /// `first_line`: the file line the data starts on (a PLY body follows its header).
+  TextCursor(std::string_view data, const std::string& name, size_t first_line = 1)
+      : p_(data.data()), end_(data.data() + data.size()), name_(name), line_(first_line) {}
 
   const std::string& name() const { return name_; }
   size_t line() const { return line_; }
@@ -561,8 +562,8 @@ struct PlyElement {
 /// Reads PLY values from ascii tokens or binary bytes of either endianness.
 class PlyInput {
  public:
-  PlyInput(std::string_view data, const std::string& name, bool ascii, bool big_endian)
-      : text_(data, name), ascii_(ascii), swap_(big_endian != (std::endian::native == std::endian::big)),
+  PlyInput(std::string_view data, const std::string& name, bool ascii, bool big_endian, size_t first_line)
+      : text_(data, name, first_line), ascii_(ascii), swap_(big_endian != (std::endian::native == std::endian::big)),
         p_(data.data()), end_(data.data() + data.size()), name_(name) {}
 
   bool ascii() const { return ascii_; }
@@ -713,10 +714,9 @@ TriangleMesh parse_ply(std::string_view data, const std::string& name) {
 
   size_t header_bytes = static_cast<size_t>(hdr.pos() - data.data());
   std::string_view body = data.substr(header_bytes);
-  PlyInput in(body, name, ascii, big);
-  // Report ascii body lines as file lines.
-  size_t line_offset = hdr.line() - 1;
-  auto where = [&]() -> size_t { return in.ascii() ? in.line() + line_offset : 0; };
+  // Ascii body lines are counted as file lines, from the one after the header.
+  PlyInput in(body, name, ascii, big, hdr.line());
+  auto where = [&]() -> size_t { return in.line(); };
 
   TriangleMesh mesh;
   bool seen_vertex = false;

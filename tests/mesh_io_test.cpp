@@ -496,6 +496,16 @@ TEST(MeshIoErrors, FaceWithTwoVerticesNamesFileLineAndFace) {
                      "stl", {"facet 0", "2 vertices"});
 }
 
+TEST(MeshIoErrors, AsciiPlyValueErrorsNameTheFileLine) {
+  // Lines count from the top of the file, header included.
+  const std::string header =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+      "element face 1\nproperty list uchar int vertex_indices\nend_header\n";
+  expect_parse_error(header + "0 0 0\n1 x 0\n0 1 0\n3 0 1 2\n", "ply",
+                     {"mem.ply:11:", "expected vertex property", "'x'"});
+  expect_parse_error(header + "0 0 0\n1 0 0\n0 1\n", "ply", {"mem.ply:13:", "truncated"});
+}
+
 TEST(MeshIoErrors, IndexOutOfRangeNamesFaceAndVertex) {
   expect_read_error(data_path("index_out_of_range.obj"),
                     {"index_out_of_range.obj:4:", "face 0 references vertex 99 of 3"});
