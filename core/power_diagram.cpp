@@ -9,6 +9,7 @@
 #include <CGAL/Triangulation_vertex_base_with_info_2.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <optional>
@@ -98,12 +99,42 @@ struct PowerWorkspace::Scratch {
   std::vector<HullEdge> hull, hull_found;       // walk_chains
   std::vector<uint32_t> hull_at;                // walk_chains
   std::vector<uint8_t> visited;                 // walk_chains
+  std::vector<uint32_t> loop_faces;             // walk_chains
+  // Insertion order of the boundary sites (site, an inserted neighbour or
+  // kNoNeighbor), for the boundary size it was made for.
+  std::vector<std::pair<uint32_t, uint32_t>> order;
+  uint32_t order_size = 0;
+  std::vector<Rt::Vertex_handle> handle;  // per site, once inserted
 };
 
 PowerWorkspace::PowerWorkspace() : scratch_(std::make_unique<Scratch>()) {}
 PowerWorkspace::~PowerWorkspace() = default;
 
 namespace {
+
+// Boundary sites 0..n-1 in convex position: three spread along the boundary
+// first, then, level by level, the middle site of every gap between two
+// inserted neighbours, with the neighbour before it (its face is the
+// location hint). Each site then lies just outside the hull edge of its two
+// neighbours and few flips follow. In boundary order each insertion flipped
+// a fan of faces back to the far side: 25% slower in CGAL.
+void boundary_insertion_order(uint32_t n, std::vector<std::pair<uint32_t, uint32_t>>& order) {
+  order.clear();
+  const uint32_t a = n / 3, b = 2 * n / 3;
+  order.push_back({0, kNoNeighbor});
+  order.push_back({a, kNoNeighbor});
+  order.push_back({b, kNoNeighbor});
+  // Gaps as [lo, hi) of unrolled indices (hi may reach n, site 0 again).
+  std::vector<std::pair<uint32_t, uint32_t>> gaps{{0, a}, {a, b}, {b, n}};
+  for (size_t g = 0; g < gaps.size(); ++g) {  // FIFO: level by level
+    const auto [lo, hi] = gaps[g];
+    if (hi - lo < 2) continue;
+    const uint32_t mid = lo + (hi - lo) / 2;
+    order.push_back({mid, lo});
+    gaps.push_back({lo, mid});
+    gaps.push_back({mid, hi});
+  }
+}
 
 // Copies the finite faces of rt, in its iteration order.
 void flatten(Rt& rt, FlatTriangulation& tri) {
@@ -214,24 +245,48 @@ void walk_chains(std::span<const PowerSite> sites, PowerWorkspace::Scratch& ws, 
     chain.point_end = static_cast<uint32_t>(out.points.size());
     out.chains.push_back(chain);
   }
-  // Whatever mixed face is left lies on a closed chain.
+  // Whatever mixed face is left lies on a closed chain. CGAL numbers faces
+  // by its insertion history, so each loop starts at the face with the
+  // smallest sites, and the loops go in that order: the result depends on
+  // the triangulation alone.
+  auto face_key = [&](uint32_t f) {
+    std::array<uint32_t, 3> k{tri.vertex[3 * f], tri.vertex[3 * f + 1], tri.vertex[3 * f + 2]};
+    std::sort(k.begin(), k.end());
+    return k;
+  };
+  std::vector<std::pair<std::array<uint32_t, 3>, size_t>> loops;  // start key, chain index
+  std::vector<uint32_t>& loop_faces = ws.loop_faces;
   for (uint32_t f = 0; interior && f < nf; ++f) {
     if (visited[f] || exit_edge(f) < 0) continue;
-    PowerChain chain;
-    chain.closed = true;
-    chain.point_begin = static_cast<uint32_t>(out.points.size());
+    loop_faces.clear();
     uint32_t cur = f;
     size_t steps = 0;
     do {
       if (cur == kNoNeighbor || visited[cur] || ++steps > max_steps) return;
       visited[cur] = 1;
-      out.points.push_back(center(cur));
+      loop_faces.push_back(cur);
       const int e = exit_edge(cur);
       if (e < 0) return;
       cur = tri.neighbor[3 * cur + e];
     } while (cur != f);
+    size_t first = 0;
+    for (size_t i = 1; i < loop_faces.size(); ++i)
+      if (face_key(loop_faces[i]) < face_key(loop_faces[first])) first = i;
+    std::rotate(loop_faces.begin(), loop_faces.begin() + first, loop_faces.end());
+    PowerChain chain;
+    chain.closed = true;
+    chain.point_begin = static_cast<uint32_t>(out.points.size());
+    for (uint32_t g : loop_faces) out.points.push_back(center(g));
     chain.point_end = static_cast<uint32_t>(out.points.size());
+    loops.push_back({face_key(loop_faces.front()), out.chains.size()});
     out.chains.push_back(chain);
+  }
+  if (loops.size() > 1) {
+    const size_t first_loop = loops.front().second;
+    std::sort(loops.begin(), loops.end());
+    std::vector<PowerChain> sorted;
+    for (const auto& [key, k] : loops) sorted.push_back(out.chains[k]);
+    std::copy(sorted.begin(), sorted.end(), out.chains.begin() + first_loop);
   }
   out.ok = true;
 }
@@ -256,12 +311,12 @@ void power_bisector_chains(std::span<const PowerSite> sites, const PowerChainOpt
   // The triangulation is released (and timed) before the walk.
   std::optional<Rt> rt_storage(std::in_place);
   Rt& rt = *rt_storage;
-  // Boundary sites come in ccw order around a convex polygon. Three spread
-  // along it go first; then each next site lies just outside the hull, by the
-  // one inserted before it, which is the hint: every location is a step or
-  // two, and the range insert's spatial sort is not needed. Interior sites
-  // (given last) follow. The regular triangulation does not depend on the
-  // order (CGAL breaks ties between co-circular sites by symbolic perturbation).
+  // Boundary sites come in ccw order around a convex polygon; they go in by
+  // boundary_insertion_order, each located from a neighbour's face, so the
+  // range insert's spatial sort is not needed. Interior sites (given last)
+  // follow. The regular triangulation does not depend on the order (CGAL
+  // breaks ties between co-circular sites by symbolic perturbation), and the
+  // walk reads it in an order of its own (walk_chains).
   Face_handle hint;
   auto insert = [&](uint32_t i) {
     Rt::Vertex_handle v = rt.insert(wp[i], hint);
@@ -269,13 +324,18 @@ void power_bisector_chains(std::span<const PowerSite> sites, const PowerChainOpt
       v->info() = i;
       hint = v->face();
     }
+    return v;
   };
   uint32_t next = 0;
   if (lead >= 6) {
-    const uint32_t a = lead / 3, b = 2 * lead / 3;
-    insert(0), insert(a), insert(b);
-    for (uint32_t i = 1; i < lead; ++i)
-      if (i != a && i != b) insert(i);
+    if (ws.order_size != lead) boundary_insertion_order(lead, ws.order), ws.order_size = lead;
+    ws.handle.assign(lead, Rt::Vertex_handle());
+    for (const auto& [i, neighbour] : ws.order) {
+      // A hidden neighbour has no vertex: the last hint stands.
+      if (neighbour != kNoNeighbor && ws.handle[neighbour] != Rt::Vertex_handle())
+        hint = ws.handle[neighbour]->face();
+      ws.handle[i] = insert(i);
+    }
     next = lead;
   }
   for (uint32_t i = next; i < sites.size(); ++i) insert(i);
