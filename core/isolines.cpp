@@ -1438,24 +1438,25 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
   pco.same_sign_chords = ambiguous;
   PowerChains& pc = w.chains;
   std::vector<PowerSite>& scaled = w.scaled;
+  auto diagram = [&](std::span<const PowerSite> of) {
+    power_bisector_chains(of, pco, w.power, pc);
+    out.triangulation_seconds += pc.triangulation_seconds;
+  };
   auto build = [&]() {
     if (!stride && weight_scale == 1.0) {
-      power_bisector_chains(sites, pco, w.power, pc);  // the common case: no copy
-      out.triangulation_seconds += pc.triangulation_seconds;
+      diagram(sites);  // the common case: no copy
     } else {
       scaled.clear();
       for (size_t i = 0; i < sites.size(); ++i)
         if (i >= keep.size() || keep[i]) scaled.push_back(sites[i]);
       for (PowerSite& st : scaled) st.weight *= weight_scale;
-      power_bisector_chains(scaled, pco, w.power, pc);
-      out.triangulation_seconds += pc.triangulation_seconds;
+      diagram(scaled);
     }
     while (ambiguous && (pc.hidden_sites > 0 || !pc.ok) && weight_scale > 0) {
       weight_scale = weight_scale > 0.01 ? weight_scale * 0.25 : 0.0;
       scaled = sites;
       for (PowerSite& st : scaled) st.weight *= weight_scale;
-      power_bisector_chains(scaled, pco, w.power, pc);
-      out.triangulation_seconds += pc.triangulation_seconds;
+      diagram(scaled);
     }
   };
   // A region of one sign can join two boundary intervals through a channel

@@ -89,7 +89,7 @@ struct IsolineOptions {
                                        ///< leave and re-enter an edge between two samples.
   int hidden_search_depth = 8;      ///< Subdivision depth of that search. Parts that the
                                     ///< bound cannot decide are thin strips along the
-                                    ///< curve, so each level adds few: 8 levels cost 10-60%
+                                    ///< curve, so each level adds few: 8 levels cost 1-60%
                                     ///< more bounds than 4 and decide nearly every face
                                     ///< that 4 left unresolved (holes.off: 146 -> 0).
   double hidden_search_reach = 4;   ///< Faces whose corners all differ from c by more than

@@ -331,7 +331,7 @@ void power_bisector_chains(std::span<const PowerSite> sites, const PowerChainOpt
     if (ws.order_size != lead) boundary_insertion_order(lead, ws.order), ws.order_size = lead;
     ws.handle.assign(lead, Rt::Vertex_handle());
     for (const auto& [i, neighbour] : ws.order) {
-      // A hidden neighbour has no vertex: the last hint stands.
+      // From the neighbour's face (a hidden neighbour's is the face hiding it).
       if (neighbour != kNoNeighbor && ws.handle[neighbour] != Rt::Vertex_handle())
         hint = ws.handle[neighbour]->face();
       ws.handle[i] = insert(i);
