@@ -2395,14 +2395,20 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
                 !(ex.probe_candidate.size() && ex.probe_candidate.test(f)))
               continue;
             bool pos = false, neg = false;
-            for (int k = 0; k < 3; ++k) {
-              int sg = sign_of(ex.value(mesh.corner(f, k)) - c, ztol);
-              pos |= sg > 0, neg |= sg < 0;
-              uint32_t ed = ex.face_edge(f, k);
-              const Extraction::EdgeSamples es = ex.samples(ed);
-              for (int j = 0; j < es.count; ++j) {
-                sg = sign_of(ex.value(es.id(j)) - c, ztol);
+            if (ex.face_has_active_edge.size() && !ex.face_has_active_edge.test(f)) {
+              // No edge's range holds an isovalue: the whole boundary has
+              // its first corner's sign, which is not 0.
+              const int sg = sign_of(ex.value(mesh.corner(f, 0)) - c, ztol);
+              pos = sg > 0, neg = sg < 0;
+            } else {
+              for (int k = 0; k < 3; ++k) {
+                int sg = sign_of(ex.value(mesh.corner(f, k)) - c, ztol);
                 pos |= sg > 0, neg |= sg < 0;
+                const Extraction::EdgeSamples es = ex.samples(ex.face_edge(f, k));
+                for (int j = 0; j < es.count; ++j) {
+                  sg = sign_of(ex.value(es.id(j)) - c, ztol);
+                  pos |= sg > 0, neg |= sg < 0;
+                }
               }
             }
             // PLM sees the interior grid nodes too, so loops inside a face count.
