@@ -306,6 +306,10 @@ if expect_ok "slice one isovalue" slice --mesh "$SPHERE" --field z --iso 0.2 --o
   check "cut.json has the minimum angle" grep -q '"min_angle_degrees"' "$TMP/sl1/cut.json"
   check "slice picture written" test -s "$TMP/sl1.png"
 fi
+if expect_ok "slice summary" slice --mesh "$SPHERE" --field z --iso 0.2 --out-dir "$TMP/sl2"; then
+  check "slice summary names its files" grep -q "^wrote   $TMP/sl2/below.obj\$" "$TMP/stdout"
+  check "slice summary has no empty 'wrote' line" sh -c "! grep -Eq '^wrote +\$' '$TMP/stdout'"
+fi
 if expect_ok "slice three isovalues as PLY" slice --mesh "$SPHERE" --field z --iso -0.5,0,0.5 \
   --out-dir "$TMP/sl3" --format ply --quiet; then
   check "band-0 .. band-3 written" test -s "$TMP/sl3/band-0.ply" -a -s "$TMP/sl3/band-3.ply"

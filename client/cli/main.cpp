@@ -652,8 +652,10 @@ void print_summary(const JobSpec& spec, const JobOutcome& job) {
     std::printf("note    %zu points missed the refinement tolerance\n", st.unconverged_points);
   if (st.unresolved_regions)
     std::printf("note    %zu regions may hide unresolved isoline pieces\n", st.unresolved_regions);
-  std::printf("wrote   %s%s%s\n", spec.out_path.c_str(), spec.stats_path.empty() ? "" : ", ",
-              spec.stats_path.c_str());
+  // slice names its own files (out_path is empty there).
+  std::string written = spec.out_path;
+  if (!spec.stats_path.empty()) written += (written.empty() ? "" : ", ") + spec.stats_path;
+  if (!written.empty()) std::printf("wrote   %s\n", written.c_str());
 }
 
 // ---- Network mode ------------------------------------------------------------
