@@ -2389,15 +2389,13 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
           for (size_t f = b; f < e; ++f) {
             if (ex.et.degenerate[f] || (!face_nan.empty() && face_nan[f]) || !ex.face_in_range(f))
               continue;
-            // Without an active edge a face lies on one side of c; only a
-            // probe candidate is looked at (compact_vertex_values).
-            if (ex.value_kept.size() && !ex.face_has_active_edge.test(f) &&
-                !(ex.probe_candidate.size() && ex.probe_candidate.test(f)))
-              continue;
             bool pos = false, neg = false;
             if (ex.face_has_active_edge.size() && !ex.face_has_active_edge.test(f)) {
               // No edge's range holds an isovalue: the whole boundary has
-              // its first corner's sign, which is not 0.
+              // its first corner's sign, which is not 0. Such a face can
+              // only be a probe, and where there are probe candidates only
+              // they keep their values (compact_vertex_values).
+              if (!search_loops || (ex.probe_candidate.size() && !ex.probe_candidate.test(f))) continue;
               const int sg = sign_of(ex.value(mesh.corner(f, 0)) - c, ztol);
               pos = sg > 0, neg = sg < 0;
             } else {

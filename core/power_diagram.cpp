@@ -269,10 +269,10 @@ void walk_chains(std::span<const PowerSite> sites, PowerWorkspace::Scratch& ws, 
       if (e < 0) return;
       cur = tri.neighbor[3 * cur + e];
     } while (cur != f);
-    size_t first = 0;
-    for (size_t i = 1; i < loop_faces.size(); ++i)
-      if (face_key(loop_faces[i]) < face_key(loop_faces[first])) first = i;
-    std::rotate(loop_faces.begin(), loop_faces.begin() + first, loop_faces.end());
+    std::rotate(loop_faces.begin(),
+                std::min_element(loop_faces.begin(), loop_faces.end(),
+                                 [&](uint32_t a, uint32_t b) { return face_key(a) < face_key(b); }),
+                loop_faces.end());
     PowerChain chain;
     chain.closed = true;
     chain.point_begin = static_cast<uint32_t>(out.points.size());

@@ -202,11 +202,6 @@ int run() {
   builder.AddListeningPort(listen, creds, &grpc_port);
   builder.RegisterService(&service);
   builder.SetMaxReceiveMessageSize(static_cast<int>(absl::GetFlag(FLAGS_max_message_bytes)));
-  // Pings on connections with calls notice clients that vanished without a
-  // reset, so their jobs are cancelled; clients may ping every 10 s.
-  // Reads of at most 512 KiB: gRPC sizes a connection's read buffer by its
-  // recent reads (up to 4 MiB) and keeps it while the job runs.
-  builder.AddChannelArgument(GRPC_ARG_TCP_MAX_READ_CHUNK_SIZE, 512 * 1024);
   // Reads of at most 512 KiB: gRPC sizes a connection's read buffer by its
   // recent reads (up to 4 MiB) and keeps it while the job runs.
   builder.AddChannelArgument(GRPC_ARG_TCP_MAX_READ_CHUNK_SIZE, 512 * 1024);
@@ -214,6 +209,8 @@ int run() {
     builder.AddChannelArgument(GRPC_ARG_HTTP2_BDP_PROBE, 0);
     builder.AddChannelArgument(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, static_cast<int>(std::min<uint32_t>(window, INT32_MAX)));
   }
+  // Pings on connections with calls notice clients that vanished without a
+  // reset, so their jobs are cancelled; clients may ping every 10 s.
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 60'000);
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20'000);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10'000);
