@@ -13,6 +13,7 @@ set -eu
 T0=$(date +%s)
 SCRIPT=compose-test
 . "$(dirname -- "$0")/container-lib.sh"
+. "$(dirname -- "$0")/proc-lib.sh"
 PROJECT=isoslice-compose-test
 export ISOSLICE_IMAGE="$IMAGE"
 export ISOSLICE_GRPC_PORT="${GRPC_PORT:-35051}"
@@ -97,7 +98,7 @@ PY
 echo "$LOAD_SUMMARY"
 
 step "Server metrics"
-metrics=$(curl -fsS --max-time 5 "http://127.0.0.1:$ISOSLICE_METRICS_PORT/metrics") ||
+metrics=$(http_get "http://127.0.0.1:$ISOSLICE_METRICS_PORT/metrics" 5) ||
   fail "no /metrics on 127.0.0.1:$ISOSLICE_METRICS_PORT"
 echo "$metrics" | grep '^isoslice_jobs_total' || fail "no isoslice_jobs_total"
 ok=$(echo "$metrics" | awk '/^isoslice_jobs_total/ && /code="OK"/ { s += $NF } END { printf "%d", s }')

@@ -27,6 +27,7 @@ set -eu
 T0=$(date +%s)
 SCRIPT=container-test
 . "$(dirname -- "$0")/container-lib.sh"
+. "$(dirname -- "$0")/proc-lib.sh"
 BUILD_DIR=${BUILD_DIR:-build}
 ISOSLICE=${ISOSLICE:-"$BUILD_DIR/bin/isoslice"}
 GRPC_PORT=${GRPC_PORT:-15051}
@@ -56,12 +57,7 @@ trap 'exit 130' INT TERM
 
 
 scrape() {  # prints the metrics text, fails if the endpoint does not answer
-  if command -v curl >/dev/null 2>&1; then
-    curl -fsS --max-time 5 "$METRICS_URL"
-  else
-    /usr/bin/python3 -c 'import sys, urllib.request
-sys.stdout.write(urllib.request.urlopen(sys.argv[1], timeout=5).read().decode())' "$METRICS_URL"
-  fi
+  http_get "$METRICS_URL" 5
 }
 # metric NAME [LABEL_SUBSTRING]: sum of the samples of NAME (0 if none).
 metric() {

@@ -24,6 +24,7 @@ set -eu
 T0=$(date +%s)
 SCRIPT=kube-test
 . "$(dirname -- "$0")/container-lib.sh"
+. "$(dirname -- "$0")/proc-lib.sh"
 BUILD_DIR=${BUILD_DIR:-build}
 ISOSLICE=${ISOSLICE:-"$BUILD_DIR/bin/isoslice"}
 GRPC_PORT=${GRPC_PORT:-25051}
@@ -127,12 +128,7 @@ cmp "$WORK/remote.obj" "$WORK/local.obj" || fail "the pod's result differs from 
 echo "identical: $(wc -l <"$WORK/remote.obj") lines"
 
 step "Metrics"
-if command -v curl >/dev/null 2>&1; then
-  curl -fsS --max-time 5 "$METRICS_URL" >"$WORK/metrics.txt"
-else
-  /usr/bin/python3 -c 'import sys, urllib.request
-sys.stdout.write(urllib.request.urlopen(sys.argv[1], timeout=5).read().decode())' "$METRICS_URL" >"$WORK/metrics.txt"
-fi
+http_get "$METRICS_URL" 5 >"$WORK/metrics.txt" || fail "no /metrics at $METRICS_URL"
 grep '^isoslice_jobs_total' "$WORK/metrics.txt" || fail "no isoslice_jobs_total in /metrics"
 
 step "SIGTERM (podman pod stop -t $GRACE) and kube down"

@@ -33,6 +33,7 @@ SERVER_PID=
 SERVER=
 
 step() { printf '\n== %s\n' "$*"; }
+. deploy/proc-lib.sh
 
 install_deps() {
   step "Installing dependencies"
@@ -47,8 +48,7 @@ build() {
 
 stop_server() {
   if [ -n "$SERVER_PID" ]; then
-    kill -TERM "$SERVER_PID" 2>/dev/null || true
-    wait "$SERVER_PID" 2>/dev/null || true
+    stop_pid "$SERVER_PID" 30 || true
     SERVER_PID=
   fi
 }
@@ -126,12 +126,13 @@ compare_local() {
 metrics_and_stop() {
   step "Server metrics, then SIGTERM (drain and exit 0)"
   port=$(sed -n 's/^metrics=//p' out/server.ports)
-  if command -v curl >/dev/null 2>&1; then
-    curl -s "http://127.0.0.1:$port/metrics" | grep -E '^isoslice_(jobs_total|faces_processed_total)' || true
-  fi
-  kill -TERM "$SERVER_PID"
+  metrics=$(http_get "http://127.0.0.1:$port/metrics" 10) || {
+    echo "run-example: the server's /metrics could not be read" >&2
+    exit 1
+  }
+  printf '%s\n' "$metrics" | grep -E '^isoslice_(jobs_total|faces_processed_total)'
   status=0
-  wait "$SERVER_PID" || status=$?
+  stop_pid "$SERVER_PID" 60 || status=$?
   SERVER_PID=
   echo "server exited with status $status; its log is out/server.log:"
   tail -n 4 out/server.log

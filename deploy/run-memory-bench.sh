@@ -83,7 +83,7 @@ for run in $(seq 1 "$RUNS"); do
   "$CLI" extract --mesh "$MESH" --field "$FIELD" --iso="$ISO" --server "127.0.0.1:$PORT" \
     --out "$TMP/remote.obj" --stats "$TMP/remote.json" --quiet
   t1=$(date +%s.%N)
-  job_list="$job_list $(echo "$t1 - $t0" | bc -l)"
+  job_list="$job_list $(awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.6f", b - a }')"
   hwm_list="$hwm_list $(kib "$SPID" VmHWM)"
   after_list="$after_list $(kib "$SPID" VmRSS)"
   cmp -s "$TMP/local.obj" "$TMP/remote.obj" || { echo "run-memory-bench: outputs differ" >&2; exit 1; }

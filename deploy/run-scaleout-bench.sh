@@ -94,7 +94,7 @@ bench() {
     t0=$(date +%s.%N)
     "$CLI" "$@" --out "$TMP/$name.obj" --stats "$TMP/$name.json" --quiet
     t1=$(date +%s.%N)
-    echo "$t1 - $t0" | bc -l >>"$TMP/$name.times"
+    awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.6f\n", b - a }' >>"$TMP/$name.times"
     sed -n 's/^ *"total": \([0-9.e+-]*\).*/\1/p' "$TMP/$name.json" >>"$TMP/$name.extraction"
     if ! cmp -s "$TMP/$name.obj" "$ref"; then
       echo "run-scaleout-bench: $name: output differs from $ref" >&2
@@ -143,7 +143,7 @@ seq_one=$(bench seq-one "$TMP/torus.ref.obj" $JOB_TORUS --field "$FIELD" --serve
 seq_s2=$(bench seq-s2 "$TMP/torus.ref.obj" $JOB_TORUS --field "$FIELD" --server "$S1" --shards 2)
 stop_all
 
-ratio() { echo "$1 / $2" | bc -l | awk '{ printf "%.2f", $1 }'; }
+ratio() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.2f", a / b }'; }
 sec() { awk -v s="$1" 'BEGIN { printf "%.2f", s }'; }
 wall() { echo "${1% *}"; }
 extraction() { echo "${1#* }"; }

@@ -33,7 +33,7 @@ TMP=$(mktemp -d)
 SERVER_PIDS=""
 cleanup() {
   for pid in $SERVER_PIDS; do kill -TERM "$pid" 2>/dev/null; done
-  for pid in $SERVER_PIDS; do wait "$pid" 2>/dev/null; done
+  for pid in $SERVER_PIDS; do wait_pid "$pid" 30; done
   rm -rf "$TMP"
 }
 trap cleanup EXIT

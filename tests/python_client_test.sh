@@ -10,10 +10,11 @@ PY=/usr/bin/python3   # Debian's python3-grpcio lives here, not in other interpr
 WORK=$(mktemp -d)
 SERVER_PID=
 cleanup() {
-  [ -n "$SERVER_PID" ] && kill -TERM "$SERVER_PID" 2>/dev/null && wait "$SERVER_PID" 2>/dev/null
+  if [ -n "$SERVER_PID" ]; then stop_pid "$SERVER_PID" 30 || true; fi
   rm -rf "$WORK"
 }
 trap cleanup EXIT
+. "$SRC/tests/test_lib.sh"
 
 protoc --proto_path="$SRC/proto" --python_out="$WORK" --grpc_out="$WORK" \
   --plugin=protoc-gen-grpc=/usr/bin/grpc_python_plugin "$SRC/proto/isoslice/v1/isoslice.proto"
@@ -55,7 +56,6 @@ PYEOF
 "$BIN/isoslice-server" --listen=127.0.0.1:0 --metrics_listen= --port_file="$WORK/ports" \
   >"$WORK/server.log" 2>&1 &
 SERVER_PID=$!
-. "$SRC/tests/test_lib.sh"
 wait_for_ports "$SERVER_PID" "$WORK/ports" 200 ||
   { echo "server did not report its port"; cat "$WORK/server.log"; exit 1; }
 PORT=$(port_in "$WORK/ports" grpc)

@@ -28,7 +28,7 @@ done
 TMP=$(mktemp -d)
 SERVER_PIDS=()
 cleanup() {
-  for pid in "${SERVER_PIDS[@]}"; do kill -KILL "$pid" 2>/dev/null; done
+  for pid in "${SERVER_PIDS[@]}"; do stop_pid "$pid" 5 KILL; done
   rm -rf "$TMP"
 }
 trap cleanup EXIT
@@ -472,8 +472,7 @@ expect_error "--shards 2 with --mesh-id" 2 "--shards.*--mesh" extract --mesh-id 
 expect_error "--shards 2 with --upload" 2 "--upload" extract --mesh "$SPHERE" --upload --field z \
   --iso 0 --out "$TMP/x.obj" --server "$R" --shards 2
 
-kill -KILL "$r1_PID"
-wait "$r1_PID" 2>/dev/null
+stop_pid "$r1_PID" 5 KILL
 ok=1
 for i in 1 2 3 4; do
   run extract --mesh "$SPHERE" --field z --iso 0.$i --out "$TMP/fo$i.obj" --server "$R" --quiet

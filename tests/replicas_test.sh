@@ -35,14 +35,17 @@ fi
 
 TMP=$(mktemp -d)
 declare -A PID GRPC METRICS
+# Every child this test starts, by the PID recorded at its start: a restarted
+# replica overwrites PID[name], but the cleanup must still kill the first one.
+STARTED=()
 LOAD_PID=""
 cleanup() {
-  [ -n "$LOAD_PID" ] && kill -KILL "$LOAD_PID" 2>/dev/null
-  for name in "${!PID[@]}"; do kill -KILL "${PID[$name]}" 2>/dev/null; done
-  wait 2>/dev/null
+  for pid in "${STARTED[@]}"; do stop_pid "$pid" 5 KILL; done
   rm -rf "$TMP"
 }
 trap cleanup EXIT
+# ok_jobs ends the test from inside a command substitution by a SIGTERM.
+trap 'exit 1' TERM
 
 . "$(dirname "$0")/load_checks.sh"
 
@@ -55,6 +58,7 @@ start_server() {
   "$SERVER" --listen="$listen" --metrics_listen=127.0.0.1:0 --port_file="$ports" --workers=1 \
     --max_concurrent_jobs=8 --log_level=warn >>"$TMP/$name.log" 2>&1 &
   PID[$name]=$!
+  STARTED+=("${PID[$name]}")
   if ! wait_for_ports "${PID[$name]}" "$ports"; then
     echo "replicas_test: server $name did not start:" >&2
     cat "$TMP/$name.log" >&2
@@ -64,9 +68,17 @@ start_server() {
   METRICS[$name]=$(port_in "$ports" metrics)
 }
 
-# ok_jobs NAME: the server's isoslice_jobs_total{code="OK"} (0 if absent).
+# ok_jobs NAME: the server's isoslice_jobs_total{code="OK"} (0 if the
+# counter is absent). A /metrics that cannot be read ends the test at once:
+# every later step depends on these counts.
 ok_jobs() {
-  curl -s --max-time 10 "http://127.0.0.1:${METRICS[$1]}/metrics" |
+  local body
+  if ! body=$(http_get "http://127.0.0.1:${METRICS[$1]}/metrics" 10); then
+    echo "replicas_test: cannot read replica $1's /metrics on port ${METRICS[$1]}" >&2
+    kill -TERM $$
+    exit 1
+  fi
+  printf '%s\n' "$body" |
     awk '/^isoslice_jobs_total\{code="OK"\}/ { n = $2 } END { printf "%d\n", n + 0 }'
 }
 
@@ -119,12 +131,12 @@ PORT_C=${GRPC[c]}
 "$LOAD" --target "$TARGET" "${LOAD_FLAGS[@]}" --duration 14 --json "$TMP/kill.json" \
   >"$TMP/kill.out" 2>"$TMP/kill.err" &
 LOAD_PID=$!
+STARTED+=("$LOAD_PID")
 # Mid-load: once the victim has finished some of this load's jobs.
 killed=""
 for _ in $(seq 1 200); do
   if [ $(($(ok_jobs c) - c0)) -ge 10 ]; then
-    kill -KILL "${PID[c]}"
-    wait "${PID[c]}" 2>/dev/null
+    stop_pid "${PID[c]}" 5 KILL
     killed=1
     break
   fi
@@ -133,7 +145,10 @@ done
 if [ -n "$killed" ]; then
   pass "replica c SIGKILLed mid-load after $(($(ok_jobs a) + $(ok_jobs b) - a0 - b0)) jobs on a and b"
 else
+  # The restart below needs c's port free: without the kill it cannot run.
   fail "replica c SIGKILLed mid-load" "it did not finish 10 jobs of the load in 20 s"
+  summary replicas_test
+  exit 1
 fi
 sleep 2
 # The same address: the load's channel knows no other.
@@ -143,7 +158,8 @@ if [ "${GRPC[c]}" = "$PORT_C" ]; then
 else
   fail "replica c restarted on its port $PORT_C" "it listens on ${GRPC[c]}"
 fi
-wait "$LOAD_PID"
+# The load runs 14 s; its jobs time out at 60 s.
+wait_pid "$LOAD_PID" 90
 rc=$?
 LOAD_PID=""
 returned=$(ok_jobs c)
