@@ -40,6 +40,13 @@ if(ISOSLICE_BUILD_TESTS)
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.sh
                    ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${PROJECT_SOURCE_DIR})
   set_tests_properties(python_client_test PROPERTIES TIMEOUT 300)
+  if(TARGET isoslice-server)
+    # Trickling and idle clients of the metrics port (issue 14, defect 5).
+    add_test(NAME metrics_slow_clients_test
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/metrics_slow_clients_test.sh
+                     ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${PROJECT_SOURCE_DIR})
+    set_tests_properties(metrics_slow_clients_test PROPERTIES TIMEOUT 120)
+  endif()
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh)
     add_test(NAME cli_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh
              ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} ${CMAKE_CURRENT_SOURCE_DIR}/data)
