@@ -4,6 +4,9 @@
 #include <CGAL/Constrained_Delaunay_triangulation_2.h>
 #include <CGAL/Constrained_triangulation_face_base_2.h>
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Spatial_sort_traits_adapter_2.h>
+#include <CGAL/property_map.h>
+#include <CGAL/spatial_sort.h>
 #include <CGAL/Triangulation_face_base_with_info_2.h>
 #include <CGAL/Triangulation_vertex_base_with_info_2.h>
 
@@ -12,6 +15,7 @@
 #include <chrono>
 #include <exception>
 #include <cmath>
+#include <iterator>
 #include <map>
 #include <string>
 #include <unordered_map>
@@ -38,6 +42,10 @@ using Cdt = CGAL::Constrained_Delaunay_triangulation_2<K, Tds, CGAL::Exact_predi
 using Point2 = K::Point_2;
 using VertexHandle = Cdt::Vertex_handle;
 using FaceHandle = Cdt::Face_handle;
+
+// Curve points in one face above which they are inserted in spatial order
+// and the face gets no quality points.
+constexpr size_t kSortedInsertionPoints = 64;
 
 /// How a global vertex's attributes derive from input vertices.
 struct Recipe {
@@ -271,9 +279,67 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
                            std::to_string(f));
       return it->second;
     };
+    // A face may hold thousands of curve points (a fine tolerance): check
+    // the cancel flag every so many CGAL operations, not only per block.
+    size_t operations = 0;
+    auto count_operation = [&] {
+      if ((++operations & 255) == 0 && opts.cancel && opts.cancel->load(std::memory_order_relaxed))
+        throw Cancelled();
+    };
     // Piece segments: key (lower handle, higher handle) -> (from handle, rank).
     std::map<std::pair<const void*, const void*>, std::pair<const void*, int>> segments;
     std::vector<VertexHandle> chain;
+    // An interior curve point, kept interior_margin inside the face: its
+    // weights, 3D position and 2D point.
+    struct InteriorPoint {
+      std::array<double, 3> l;
+      Vec3 pos;
+      Vec2 x;
+    };
+    auto interior_point = [&](Vec3 x3) {
+      InteriorPoint ip{bary(to2(x3)), x3, {}};
+      auto& l = ip.l;
+      const double m = opts.interior_margin;
+      if (l[0] < m || l[1] < m || l[2] < m) {
+        for (double& w : l) w = std::max(w, m);
+        double s = l[0] + l[1] + l[2];
+        for (double& w : l) w /= s;
+        ip.pos = l[0] * p[0] + l[1] * p[1] + l[2] * p[2];
+      }
+      ip.x = l[0] * q[0] + l[1] * q[1] + l[2] * q[2];
+      return ip;
+    };
+    // Points along a smooth curve, inserted in curve order, are the worst
+    // case of incremental Delaunay insertion (each can flip edges back to
+    // the start: quadratic, seconds for thousands of points in one face).
+    // Many points go in first in spatial-sort order (expected n log n); the
+    // loop below then finds them as existing vertices and numbers them in
+    // curve order as before. Few points keep the plain order, whose
+    // triangulation the outputs were checked against.
+    size_t face_curve_points = 0;
+    for (uint32_t i = pb; i < pe; ++i) face_curve_points += isolines.pieces[face_pieces[i]].interior.size();
+    // The handle of each pre-inserted curve point, in curve order: locating
+    // them again could start the walk at a face corner, across the fan.
+    std::vector<VertexHandle> presorted;
+    if (face_curve_points > kSortedInsertionPoints) {
+      std::vector<std::pair<Point2, uint32_t>> pts;  // point, index in curve order
+      pts.reserve(face_curve_points);
+      for (uint32_t i = pb; i < pe; ++i)
+        for (Vec3 x3 : isolines.pieces[face_pieces[i]].interior) {
+          const Vec2 x = interior_point(x3).x;
+          pts.emplace_back(Point2(x.x, x.y), uint32_t(pts.size()));
+        }
+      CGAL::spatial_sort(pts.begin(), pts.end(),
+                         CGAL::Spatial_sort_traits_adapter_2<K, CGAL::First_of_pair_property_map<std::pair<Point2, uint32_t>>>());
+      presorted.resize(pts.size());
+      FaceHandle hint;
+      for (const auto& [pt2, index] : pts) {
+        count_operation();
+        presorted[index] = cdt.insert(pt2, hint);
+        hint = presorted[index]->face();
+      }
+    }
+    size_t curve_point = 0;
     for (uint32_t i = pb; i < pe; ++i) {
       const CurvePiece& piece = isolines.pieces[face_pieces[i]];
       const int rank = iso_rank[piece.iso];
@@ -281,17 +347,12 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
       const bool closed = piece.begin == kNoFace;
       if (!closed) chain.push_back(crossing_handle(piece.begin));
       for (Vec3 x3 : piece.interior) {
-        auto l = bary(to2(x3));
-        const double m = opts.interior_margin;
-        Vec3 pos = x3;
-        if (l[0] < m || l[1] < m || l[2] < m) {
-          for (double& w : l) w = std::max(w, m);
-          double s = l[0] + l[1] + l[2];
-          for (double& w : l) w /= s;
-          pos = l[0] * p[0] + l[1] * p[1] + l[2] * p[2];
-        }
-        Vec2 x = l[0] * q[0] + l[1] * q[1] + l[2] * q[2];
-        VertexHandle h = cdt.insert(Point2(x.x, x.y));
+        const InteriorPoint ip = interior_point(x3);
+        const auto& l = ip.l;
+        const Vec3 pos = ip.pos;
+        const Vec2 x = ip.x;
+        count_operation();
+        VertexHandle h = presorted.empty() ? cdt.insert(Point2(x.x, x.y)) : presorted[curve_point++];
         if (h->info().id == kNoFace) h->info().id = add_face_vertex(l, pos);
         if (chain.empty() || chain.back() != h) chain.push_back(h);
       }
@@ -304,6 +365,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
       for (size_t j = 0; j + 1 < chain.size(); ++j) {
         VertexHandle a = chain[j], b = chain[j + 1];
         if (a == b) continue;
+        count_operation();
         cdt.insert_constraint(a, b);
         const void* pa = &*a;
         const void* pbh = &*b;
@@ -323,7 +385,10 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
     // Quality: Steiner points at circumcentres of thin triangles, strictly
     // inside the face and encroaching no constrained segment, so the face
     // boundary (shared with the neighbours) and the curves stay as they are.
-    if (opts.min_angle_degrees > 0) {
+    // Not for a face with many curve points: they fan slivers out to the
+    // face's corners, whose circumcircles span the face, so each candidate
+    // would cost time in proportion to the whole triangulation.
+    if (opts.min_angle_degrees > 0 && face_curve_points <= kSortedInsertionPoints) {
       const double target = opts.min_angle_degrees;
       const size_t budget = size_t(opts.steiner_budget * double(cdt.number_of_vertices()));
       auto pt = [](VertexHandle v) { return Vec2{v->point().x(), v->point().y()}; };
@@ -353,6 +418,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
       for (int pass = 0; pass < opts.refine_passes && inserted < budget; ++pass) {
         candidates.clear();
         for (auto fit = cdt.finite_faces_begin(); fit != cdt.finite_faces_end(); ++fit) {
+          count_operation();
           Vec2 x[3] = {pt(fit->vertex(0)), pt(fit->vertex(1)), pt(fit->vertex(2))};
           auto lc = bary((1.0 / 3) * (x[0] + x[1] + x[2]));
           if (lc[0] <= 0 || lc[1] <= 0 || lc[2] <= 0) continue;  // outside sliver
@@ -375,12 +441,15 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
           auto l = bary(x);
           const double m = 1e-6;
           if (!(std::isfinite(x.x) && std::isfinite(x.y) && l[0] > m && l[1] > m && l[2] > m)) continue;
+          // Many points: start the walk next to the candidate, not at the
+          // last insertion, which may lie across the face.
           FaceHandle loc = cdt.locate(cc, hint);
           if (loc == FaceHandle() || cdt.is_infinite(loc) || encroaches(loc, x)) continue;
           bool ok = true;
           for (int i = 0; ok && i < 3; ++i)
             if (!cdt.is_infinite(loc->neighbor(i)) && encroaches(loc->neighbor(i), x)) ok = false;
           if (!ok) continue;
+          count_operation();
           VertexHandle h = cdt.insert(cc, loc);
           hint = h->face();
           if (h->info().id != kNoFace) continue;  // an existing vertex

@@ -60,6 +60,9 @@ struct CutOptions {
                                    ///< Steiner point at their circumcentre when it lies
                                    ///< strictly inside the face and encroaches no boundary
                                    ///< or curve segment (which are never split). 0 = off.
+                                   ///< Not applied to faces with more than 64 curve points
+                                   ///< (a fine tolerance), where each candidate would cost
+                                   ///< time in proportion to the face's whole triangulation.
   double steiner_budget = 1.0;     ///< At most this many Steiner points per vertex of a
                                    ///< split face's triangulation.
   int refine_passes = 3;           ///< Rounds of that refinement (each inserts the
@@ -68,7 +71,8 @@ struct CutOptions {
                                    ///< output does not depend on it.
   ThreadPool* pool = nullptr;      ///< nullptr = the process-wide default pool.
   const std::atomic<bool>* cancel = nullptr;  ///< If set and becomes true: throws Cancelled
-                                              ///< (checked between blocks of 256 faces).
+                                              ///< (checked between blocks of faces, and every
+                                              ///< 256 triangulation steps inside a face).
 };
 
 struct CutResult {

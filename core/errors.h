@@ -4,6 +4,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 namespace isoslice {
 
@@ -25,6 +26,17 @@ class IoError : public std::runtime_error {
 class Cancelled : public std::runtime_error {
  public:
   explicit Cancelled(const std::string& what = "cancelled") : std::runtime_error(what) {}
+};
+
+/// A request needs more than a configured cap allows (a service's limit on
+/// the work of one job, say); `cap` names it.
+class LimitExceeded : public std::runtime_error {
+ public:
+  LimitExceeded(const std::string& what, std::string cap) : std::runtime_error(what), cap_(std::move(cap)) {}
+  const std::string& cap() const { return cap_; }
+
+ private:
+  std::string cap_;
 };
 
 /// An internal invariant failed: a bug in isoslice, never the caller's fault.

@@ -1203,6 +1203,12 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
     }
   }
   const uint32_t m = static_cast<uint32_t>(w.site_item.size());
+  w.events.clear();
+  w.gap_event.clear();
+  // Every boundary sample within zero_tolerance of c (or none at all): no
+  // gap between sites to hold a crossing, so no event. Gaps are site
+  // indices, and m - 1 would wrap to kNone below.
+  if (m == 0) return;
   w.item_gap.assign(w.items.size(), 0);
   uint32_t gap = m - 1;
   for (uint32_t i = 0; i < w.items.size(); ++i) {
@@ -1210,7 +1216,6 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
     w.item_gap[i] = gap;
   }
   // One event per gap whose sites differ in sign.
-  w.events.clear();
   w.gap_event.assign(m, -1);
   std::vector<uint32_t>& candidate = w.candidate;
   candidate.assign(m, kNone);
@@ -1582,6 +1587,12 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
     for (size_t k = 0; k < pc.chains.size(); ++k) {
       const PowerChain& ch = pc.chains[k];
       if (ch.closed) continue;
+      // Interior sites can reach the diagram's hull when few boundary sites
+      // do: such a chain has no boundary gap to map to.
+      if (ch.entry_first >= m || ch.exit_first >= m) {
+        ok = false;
+        break;
+      }
       chain_of_entry[ch.entry_first] = static_cast<int>(k);
       chain_of_exit[ch.exit_first] = static_cast<int>(k);
     }
@@ -1592,7 +1603,7 @@ void power_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c
     pairs.clear();
     size_t covered = 0, used = 0;
     for (auto [a, b] : pc.hull_edges) {
-      if (a >= m || b >= m) { ok = false; break; }
+      if (!ok || a >= m || b >= m) { ok = false; break; }
       std::vector<int>& evs = w.hull_events;
       evs.clear();
       for (uint32_t g = a; g != b; g = (g + 1) % m) {
@@ -2060,15 +2071,28 @@ struct SegmentSamples {
   std::vector<Vec3> grads;
 };
 
+// Throws LimitExceeded if `points` exceeds opts.max_points (0 = no cap).
+void check_point_cap(const IsolineOptions& opts, size_t points, const char* stage) {
+  if (opts.max_points > 0 && points > opts.max_points)
+    throw LimitExceeded(std::string(stage) + " makes " + std::to_string(points) +
+                            " curve points, over the cap of " + std::to_string(opts.max_points),
+                        "max_points");
+}
+
 // Tolerance mode: bisects segments until the first-order distance estimate
 // |f - c| / |grad_t f| at every sample point of every segment is <= tol.
+// `points_before`: curve points made so far, for the point cap.
 void enforce_tolerance(Extraction& ex, std::vector<CurvePiece>& pieces,
-                       const std::vector<Crossing>& crossings, double c) {
+                       const std::vector<Crossing>& crossings, double c, size_t points_before) {
   const double tol = ex.opts.tolerance;
   const int k = std::max(2, ex.opts.error_samples_per_segment);
+  size_t points = points_before;
+  for (const CurvePiece& p : pieces) points += p.interior.size();
   for (int round = 0; round < ex.opts.max_tolerance_rounds; ++round) {
+    if (ex.par.cancel && ex.par.cancel->load()) throw Cancelled();
     SegmentSamples ss;
     std::vector<std::pair<uint32_t, uint32_t>> seg;  // (piece, segment index)
+    std::vector<Vec3> seg_mid;
     for (uint32_t pi = 0; pi < pieces.size(); ++pi) {
       const CurvePiece& p = pieces[pi];
       if (p.face == kNone) continue;
@@ -2076,6 +2100,7 @@ void enforce_tolerance(Extraction& ex, std::vector<CurvePiece>& pieces,
       size_t nseg = p.begin == kNone ? pts.size() : pts.size() - 1;
       for (size_t j = 0; j < nseg; ++j) {
         Vec3 a = pts[j], b = pts[(j + 1) % pts.size()];
+        seg_mid.push_back(0.5 * (a + b));
         const double len = norm(b - a);
         for (int i = 1; i < k; ++i) {
           ss.points.push_back(lerp(a, b, double(i) / k));
@@ -2105,26 +2130,37 @@ void enforce_tolerance(Extraction& ex, std::vector<CurvePiece>& pieces,
       }
     }
     if (nsplit == 0) return;
-    // Insert refined midpoints; segment j of a piece sits between points j
-    // and j+1 of piece_points, i.e. before interior index j (j-1 for loops
-    // shift by the missing begin point).
+    // Refused before the points are made, not after.
+    check_point_cap(ex.opts, points + nsplit, "the tolerance mode");
+    points += nsplit;
     std::vector<RefinePoint> mids;
     std::vector<size_t> mid_seg;
     for (size_t sgi = 0; sgi < seg.size(); ++sgi) {
       if (!split[sgi]) continue;
-      const CurvePiece& p = pieces[seg[sgi].first];
-      std::vector<Vec3> pts = piece_points(p, crossings);
-      uint32_t j = seg[sgi].second;
-      mids.push_back({0.5 * (pts[j] + pts[(j + 1) % pts.size()]), p.face});
+      mids.push_back({seg_mid[sgi], pieces[seg[sgi].first].face});
       mid_seg.push_back(sgi);
     }
     refine_points(ex, mids, c);
-    // Apply insertions back to front per piece so indices stay valid.
-    for (size_t r = mids.size(); r-- > 0;) {
-      const auto [pi, j] = seg[mid_seg[r]];
+    // Segment j of a piece sits between points j and j+1 of piece_points,
+    // i.e. before interior index j (j + 1 for loops, which lack the begin
+    // point). Each piece's interior is rebuilt once with its midpoints
+    // merged in: inserting them one by one costs the square of its length.
+    std::vector<Vec3> merged;
+    for (size_t r = 0; r < mids.size();) {
+      const uint32_t pi = seg[mid_seg[r]].first;
       CurvePiece& p = pieces[pi];
-      size_t pos = p.begin == kNone ? j + 1 : j;  // index in interior to insert before
-      p.interior.insert(p.interior.begin() + std::min(pos, p.interior.size()), mids[r].p);
+      merged.clear();
+      merged.reserve(p.interior.size() + mids.size() - r);
+      size_t next = 0;  // interior points copied so far
+      for (; r < mids.size() && seg[mid_seg[r]].first == pi; ++r) {
+        const size_t j = seg[mid_seg[r]].second;
+        const size_t pos = std::min(p.begin == kNone ? j + 1 : j, p.interior.size());
+        merged.insert(merged.end(), p.interior.begin() + next, p.interior.begin() + pos);
+        next = pos;
+        merged.push_back(mids[r].p);
+      }
+      merged.insert(merged.end(), p.interior.begin() + next, p.interior.end());
+      p.interior.swap(merged);
     }
   }
 }
@@ -2257,11 +2293,13 @@ void check_options(const IsolineOptions& o, std::span<const double> isovalues) {
   if (o.face_begin > o.face_end)
     throw InvalidInput("face range: begin " + std::to_string(o.face_begin) + " is after end " +
                        std::to_string(o.face_end));
-  if (o.samples < 0 || o.samples > 1000)
-    throw InvalidInput("samples: " + std::to_string(o.samples) + " is outside [0, 1000]");
-  if (o.method == IsolineMethod::plm && (o.plm_subdivisions < 1 || o.plm_subdivisions > 256))
+  if (o.samples < 0 || o.samples > kMaxSamples)
+    throw InvalidInput("samples: " + std::to_string(o.samples) + " is outside [0, " +
+                       std::to_string(kMaxSamples) + "]");
+  if (o.method == IsolineMethod::plm &&
+      (o.plm_subdivisions < 1 || o.plm_subdivisions > kMaxPlmSubdivisions))
     throw InvalidInput("plm_subdivisions: " + std::to_string(o.plm_subdivisions) +
-                       " is outside [1, 256]");
+                       " is outside [1, " + std::to_string(kMaxPlmSubdivisions) + "]");
   if (!(o.refine_tolerance > 0)) throw InvalidInput("refine_tolerance must be positive");
   if (!(o.tolerance >= 0) || !std::isfinite(o.tolerance))
     throw InvalidInput("tolerance must be a finite number >= 0");
@@ -2280,6 +2318,7 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
   IsolineResult result;
   result.isovalues.assign(isovalues.begin(), isovalues.end());
   IsolineStats& st = result.stats;
+  size_t points_made = 0;  // crossings and interior curve points, for opts.max_points
   Extraction ex(mesh, field, opts);
   ex.par.pool = opts.pool;
   ex.par.max_threads = opts.threads;
@@ -2525,13 +2564,19 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
         },
         ParallelOptions{opts.pool, opts.threads, 16, opts.cancel});
     std::vector<CurvePiece> pieces;
+    points_made += cr.crossings.size();
+    const size_t iso_points_start = points_made;  // this isovalue's interior points come after
     for (FaceResult& fr : face_results) {
       if (!fr.pieces.empty()) ++st.crossed_faces;
       if (opts.method == IsolineMethod::power) st.hidden_components += fr.interior_loops;
       st.seconds.triangulation_cpu += fr.triangulation_seconds;
-      for (CurvePiece& p : fr.pieces) pieces.push_back(std::move(p));
+      for (CurvePiece& p : fr.pieces) {
+        points_made += p.interior.size();
+        pieces.push_back(std::move(p));
+      }
     }
     face_results.clear();
+    check_point_cap(opts, points_made, "the extraction");
     st.seconds.power_diagram += seconds_since(t0);
 
     t0 = Clock::now();
@@ -2539,7 +2584,11 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     if (opts.method == IsolineMethod::power) {
       st.unconverged_points += refine_pieces(ex, pieces, cr.crossings, c);
       if (opts.singular_points) st.singular_points += place_singular_points(ex, pieces, cr.crossings, c);
-      if (opts.tolerance > 0) enforce_tolerance(ex, pieces, cr.crossings, c);
+      if (opts.tolerance > 0) {
+        enforce_tolerance(ex, pieces, cr.crossings, c, iso_points_start);
+        points_made = iso_points_start;
+        for (const CurvePiece& p : pieces) points_made += p.interior.size();
+      }
     }
     st.seconds.refinement += seconds_since(t0);
 

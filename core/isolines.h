@@ -73,6 +73,12 @@ enum class IsolineMethod {
 enum class IsolinePhase { sampling, crossings, power_diagram, refinement, chaining, done };
 const char* phase_name(IsolinePhase phase);
 
+/// The largest IsolineOptions::samples the extraction accepts.
+inline constexpr int kMaxSamples = 1000;
+/// The largest IsolineOptions::plm_subdivisions (K); PLM's interior grid
+/// grows as K^2 a face.
+inline constexpr int kMaxPlmSubdivisions = 256;
+
 struct IsolineOptions {
   IsolineMethod method = IsolineMethod::power;  ///< Algorithm.
   int samples = 10;                 ///< Steiner points per edge, besides its two vertices (>= 0).
@@ -83,6 +89,9 @@ struct IsolineOptions {
                                     ///< no part of a segment is farther than this from the
                                     ///< isoline (model units). 0 = off.
   int max_tolerance_rounds = 12;    ///< Bisection rounds of the tolerance mode.
+  size_t max_points = 0;            ///< Cap on the curve points (crossings and interior points)
+                                    ///< over all isovalues: LimitExceeded as soon as a stage
+                                    ///< would make more. 0 = no cap.
   bool singular_points = true;      ///< Place cusps and corners exactly (Eq. 7).
   double corner_angle_degrees = 35; ///< A turn sharper than this marks a corner candidate.
   bool find_hidden_components = true;  ///< Look for loops inside triangles and curves that
@@ -96,8 +105,9 @@ struct IsolineOptions {
                                     ///< reach * longest edge * max |grad f| at the corners are
                                     ///< not searched. 0 = search every face (slower; then the
                                     ///< interval bound alone decides).
-  int plm_subdivisions = 1;         ///< PLM: each edge split into this many segments (K >= 1);
-                                    ///< K = 1 is plain linear interpolation on the mesh.
+  int plm_subdivisions = 1;         ///< PLM: each edge split into this many segments
+                                    ///< (1 <= K <= kMaxPlmSubdivisions); K = 1 is plain
+                                    ///< linear interpolation on the mesh.
   int site_stride = 1;              ///< In faces with one curve piece, keep every n-th boundary
                                     ///< site besides those next to the crossings (1 = all).
   double min_point_spacing = 0.035; ///< Power-diagram vertices closer than this fraction of

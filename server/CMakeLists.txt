@@ -10,6 +10,7 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 # Everything but main(), so tests could link the pieces.
 add_library(isoslice_server STATIC
   admission.cpp
+  idle_watchdog.cpp
   job.cpp
   mesh_cache.cpp
   metrics.cpp

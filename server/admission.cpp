@@ -75,12 +75,12 @@ void check_header(const v1::JobHeader& h, uint64_t nv, uint64_t nf, const Limits
   const int64_t samples = o.has_samples() ? o.samples() : IsolineOptions{}.samples;
   const int64_t k = o.has_plm_subdivisions() ? o.plm_subdivisions() : IsolineOptions{}.plm_subdivisions;
   if (samples < 0) throw InvalidInput("header: options.samples is " + std::to_string(samples) + " (must be >= 0)");
-  if (k < 1)
-    throw InvalidInput("header: options.plm_subdivisions is " + std::to_string(k) + " (must be >= 1)");
+  // plm_subdivisions has one cap, the core's: no server flag raises or lowers it.
+  if (plm && (k < 1 || k > kMaxPlmSubdivisions))
+    throw InvalidInput("header: options.plm_subdivisions is " + std::to_string(k) + " (must be in [1, " +
+                       std::to_string(kMaxPlmSubdivisions) + "])");
   if (static_cast<uint64_t>(samples) > limits.max_samples)
     over_cap("options.samples is " + std::to_string(samples), limits.max_samples, "max_samples");
-  if (static_cast<uint64_t>(k) > limits.max_samples)
-    over_cap("options.plm_subdivisions is " + std::to_string(k), limits.max_samples, "max_samples");
   if (!std::isfinite(o.tolerance()) || o.tolerance() < 0)
     throw InvalidInput("header: options.tolerance must be finite and >= 0");
   {
@@ -188,12 +188,24 @@ void check_coordinates(const v1::DataChunk& chunk, const std::string& what) {
 
 // ---- Admission --------------------------------------------------------------
 
+std::string peer_host(std::string_view peer) {
+  // "ipv4:1.2.3.4:port", "ipv6:[::1]:port", "unix:/path" (no port).
+  if (peer.rfind("ipv4:", 0) == 0 || peer.rfind("ipv6:", 0) == 0) {
+    const size_t colon = peer.rfind(':');
+    const size_t bracket = peer.rfind(']');
+    if (colon != std::string_view::npos && colon > 4 && (bracket == std::string_view::npos || colon > bracket))
+      return std::string(peer.substr(0, colon));
+  }
+  return std::string(peer);
+}
+
 Admission::Ticket& Admission::Ticket::operator=(Ticket&& o) noexcept {
   if (this != &o) {
     release();
     owner_ = o.owner_;
     bytes_ = o.bytes_;
     job_ = o.job_;
+    upload_ = o.upload_;
     o.owner_ = nullptr;
   }
   return *this;
@@ -204,35 +216,112 @@ void Admission::Ticket::release() {
   owner_ = nullptr;
 }
 
-Admission::Ticket Admission::admit(size_t bytes, bool job) {
+Admission::PeerTicket& Admission::PeerTicket::operator=(PeerTicket&& o) noexcept {
+  if (this != &o) {
+    release();
+    owner_ = o.owner_;
+    host_ = std::move(o.host_);
+    o.owner_ = nullptr;
+  }
+  return *this;
+}
+
+void Admission::PeerTicket::release() {
+  if (owner_) owner_->release(*this);
+  owner_ = nullptr;
+}
+
+Admission::PeerTicket Admission::admit_call(std::string_view peer) {
+  std::string host = peer_host(peer);
   std::lock_guard<std::mutex> lock(mutex_);
-  if (draining_)
-    throw StatusError(grpc::StatusCode::UNAVAILABLE, "the server is shutting down; retry on another replica");
-  if (job && jobs_ >= max_jobs_)
+  size_t& n = calls_by_host_[host];
+  if (n >= caps_.max_calls_per_peer) {
+    if (n == 0) calls_by_host_.erase(host);
     throw StatusError(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                      std::to_string(jobs_) + " jobs are running; this server runs at most " +
-                          std::to_string(max_jobs_) + " at once (--max_concurrent_jobs); retry later");
-  if (bytes > max_bytes_ || bytes_ + bytes > max_bytes_)
-    throw StatusError(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                      "the input announces " + std::to_string(bytes) + " bytes; with " +
-                          std::to_string(bytes_) + " bytes already held for other requests that exceeds " +
-                          std::to_string(max_bytes_) + " (--max_inflight_bytes)");
-  (job ? jobs_ : uploads_) += 1;
-  bytes_ += bytes;
-  Ticket t;
+                      "this peer (" + host + ") has " + std::to_string(n) +
+                          " calls open; this server allows at most " + std::to_string(caps_.max_calls_per_peer) +
+                          " per peer host (--max_calls_per_peer); finish some first");
+  }
+  ++n;
+  PeerTicket t;
   t.owner_ = this;
-  t.bytes_ = bytes;
-  t.job_ = job;
+  t.host_ = std::move(host);
   return t;
 }
 
-Admission::Ticket Admission::admit_job(size_t bytes) { return admit(bytes, true); }
-Admission::Ticket Admission::admit_upload(size_t bytes) { return admit(bytes, false); }
-
-void Admission::release(const Ticket& t) {
+void Admission::release(PeerTicket& t) {
   std::lock_guard<std::mutex> lock(mutex_);
-  (t.job_ ? jobs_ : uploads_) -= 1;
+  auto it = calls_by_host_.find(t.host_);
+  if (it != calls_by_host_.end() && --it->second == 0) calls_by_host_.erase(it);
+}
+
+void Admission::check_room_locked(size_t bytes, const char* what) const {
+  if (bytes > caps_.max_bytes || bytes_ + bytes > caps_.max_bytes)
+    throw StatusError(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                      std::string(what) + " " + std::to_string(bytes) + " bytes; with " + std::to_string(bytes_) +
+                          " bytes already held for other requests that exceeds " +
+                          std::to_string(caps_.max_bytes) + " (--max_inflight_bytes)");
+}
+
+void Admission::check_job_slot_locked() const {
+  if (jobs_ >= caps_.max_jobs)
+    throw StatusError(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                      std::to_string(jobs_) + " jobs are running; this server runs at most " +
+                          std::to_string(caps_.max_jobs) + " at once (--max_concurrent_jobs); retry later");
+}
+
+Admission::Ticket Admission::admit_job_input(size_t announced) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (draining_)
+    throw StatusError(grpc::StatusCode::UNAVAILABLE, "the server is shutting down; retry on another replica");
+  check_job_slot_locked();
+  check_room_locked(announced, "the input announces");
+  Ticket t;
+  t.owner_ = this;
+  return t;
+}
+
+Admission::Ticket Admission::admit_upload(size_t announced) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (draining_)
+    throw StatusError(grpc::StatusCode::UNAVAILABLE, "the server is shutting down; retry on another replica");
+  if (uploads_ >= caps_.max_uploads)
+    throw StatusError(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                      std::to_string(uploads_) + " uploads are receiving; this server takes at most " +
+                          std::to_string(caps_.max_uploads) + " at once (--max_concurrent_uploads); retry later");
+  check_room_locked(announced, "the upload announces");
+  ++uploads_;
+  Ticket t;
+  t.owner_ = this;
+  t.upload_ = true;
+  return t;
+}
+
+void Admission::hold(Ticket& t, size_t bytes) {
+  if (!t.owner_ || bytes <= t.bytes_) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  check_room_locked(bytes - t.bytes_, "the input needs");
+  bytes_ += bytes - t.bytes_;
+  t.bytes_ = bytes;
+}
+
+void Admission::start_job(Ticket& t) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!t.owner_ || t.job_) return;
+  // A call admitted before a drain began still runs: the drain lets
+  // in-flight calls finish, those still sending their input included.
+  check_job_slot_locked();
+  ++jobs_;
+  t.job_ = true;
+}
+
+void Admission::release(Ticket& t) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (t.job_) --jobs_;
+  if (t.upload_) --uploads_;
   bytes_ -= t.bytes_;
+  t.bytes_ = 0;
+  t.job_ = t.upload_ = false;
 }
 
 void Admission::start_draining() {

@@ -1,12 +1,14 @@
-// Admission control: how many jobs run at once and how many input bytes the
-// server holds, checked when a job's header arrives (from the sizes it
-// announces, before any data), plus the per-request caps.
+// Admission control: how many jobs compute at once, how many input bytes
+// and uploads the server holds, how many calls one peer host may have open,
+// plus the per-request caps checked when a job's header arrives.
 #pragma once
 
 #include <cstddef>
 #include <cstdint>
+#include <map>
 #include <mutex>
 #include <string>
+#include <string_view>
 
 #include "isoslice/v1/isoslice.pb.h"
 
@@ -18,9 +20,10 @@ struct Limits {
   uint64_t max_faces = 20'000'000;        ///< --max_faces
   uint64_t max_vertices = 20'000'000;     ///< --max_vertices
   uint64_t max_isovalues = 4096;          ///< --max_isovalues
-  uint64_t max_samples = 1000;            ///< --max_samples: samples and plm_subdivisions.
+  uint64_t max_samples = 1000;            ///< --max_samples: samples per edge (power), at most kMaxSamples.
   uint64_t max_sample_points = 256'000'000;  ///< --max_sample_points: estimated field samples.
   uint64_t max_picture_pixels = 64'000'000;  ///< --max_picture_pixels
+  uint64_t max_output_points = 10'000'000;  ///< --max_output_points: curve points a job makes.
 };
 
 /// Bytes the job's input will take in memory once received, from the sizes
@@ -53,12 +56,29 @@ void check_coordinates(const v1::MeshChunk& chunk, const std::string& what);
 /// The same for REFERENCE_POSITIONS and POINTS data chunks.
 void check_coordinates(const v1::DataChunk& chunk, const std::string& what);
 
-/// Counts admitted jobs, uploads and their input bytes.
+/// The peer a call is counted against for --max_calls_per_peer: gRPC's peer
+/// string without the port ("ipv4:10.0.0.7:51324" -> "ipv4:10.0.0.7"), so
+/// that one host's many connections share one count.
+std::string peer_host(std::string_view peer);
+
+/// Counts calls per peer, input bytes held, uploads receiving, and jobs
+/// computing. A call's input bytes count what it has received, not what its
+/// header announces; a job takes a compute slot only once its input is
+/// complete. So a call that sends a header and stalls holds nothing but its
+/// per-peer count, until the input idle timeout ends it.
 class Admission {
  public:
-  Admission(size_t max_jobs, size_t max_bytes) : max_jobs_(max_jobs), max_bytes_(max_bytes) {}
+  struct Caps {
+    size_t max_jobs = 4;             ///< --max_concurrent_jobs: jobs computing at once.
+    size_t max_bytes = size_t{4} << 30;  ///< --max_inflight_bytes: input bytes held.
+    size_t max_uploads = 16;         ///< --max_concurrent_uploads: UploadMesh calls receiving.
+    size_t max_calls_per_peer = 128; ///< --max_calls_per_peer: live calls of one peer host.
+  };
+  explicit Admission(const Caps& caps) : caps_(caps) {}
+  Admission(size_t max_jobs, size_t max_bytes) : Admission(Caps{max_jobs, max_bytes}) {}
 
-  /// Holds a job's (or upload's) share until destroyed.
+  /// A call's share: its input bytes, and its upload or job slot. Not
+  /// thread-safe: its owner serializes the calls on it.
   class Ticket {
    public:
     Ticket() = default;
@@ -67,20 +87,49 @@ class Admission {
     ~Ticket() { release(); }
     void release();
     explicit operator bool() const { return owner_ != nullptr; }
+    size_t bytes() const { return bytes_; }
 
    private:
     friend class Admission;
     Admission* owner_ = nullptr;
     size_t bytes_ = 0;
-    bool job_ = false;
+    bool job_ = false, upload_ = false;
   };
 
-  /// Admits a job holding `bytes` of input. Throws StatusError: UNAVAILABLE
-  /// while draining, RESOURCE_EXHAUSTED if max_jobs jobs run or the bytes
-  /// would exceed max_bytes.
-  Ticket admit_job(size_t bytes);
-  /// The same for an upload: only the byte budget applies.
-  Ticket admit_upload(size_t bytes);
+  /// Holds one live call of a peer host until destroyed.
+  class PeerTicket {
+   public:
+    PeerTicket() = default;
+    PeerTicket(PeerTicket&& o) noexcept { *this = std::move(o); }
+    PeerTicket& operator=(PeerTicket&& o) noexcept;
+    ~PeerTicket() { release(); }
+    void release();
+
+   private:
+    friend class Admission;
+    Admission* owner_ = nullptr;
+    std::string host_;
+  };
+
+  /// Counts a new call of `peer` (gRPC's peer string). Throws StatusError:
+  /// RESOURCE_EXHAUSTED when that host already has max_calls_per_peer live
+  /// calls.
+  PeerTicket admit_call(std::string_view peer);
+
+  /// A ticket for a job's input, holding no bytes yet. Throws UNAVAILABLE
+  /// while draining, RESOURCE_EXHAUSTED if max_jobs jobs are computing (a
+  /// cheap early refusal; the slot itself is taken by start_job) or if
+  /// `announced` bytes would not fit the budget now.
+  Ticket admit_job_input(size_t announced);
+  /// The same for an upload, which takes one of max_uploads upload slots.
+  Ticket admit_upload(size_t announced);
+  /// Raises t's bytes to `bytes` (no change if it holds that many already).
+  /// Throws RESOURCE_EXHAUSTED if that exceeds max_bytes.
+  void hold(Ticket& t, size_t bytes);
+  /// Takes a compute slot for t's job, its input complete (also while
+  /// draining: the call was admitted before). Throws RESOURCE_EXHAUSTED if
+  /// max_jobs jobs compute.
+  void start_job(Ticket& t);
 
   /// From now on every admission fails with UNAVAILABLE.
   void start_draining();
@@ -89,13 +138,17 @@ class Admission {
   size_t jobs() const;
   size_t uploads() const;
   size_t bytes() const;
+  const Caps& caps() const { return caps_; }
 
  private:
-  Ticket admit(size_t bytes, bool job);
-  void release(const Ticket& t);
-  const size_t max_jobs_, max_bytes_;
+  void check_room_locked(size_t bytes, const char* what) const;
+  void check_job_slot_locked() const;
+  void release(Ticket& t);
+  void release(PeerTicket& t);
+  const Caps caps_;
   mutable std::mutex mutex_;
   size_t jobs_ = 0, uploads_ = 0, bytes_ = 0;
+  std::map<std::string, size_t, std::less<>> calls_by_host_;
   bool draining_ = false;
 };
 

@@ -275,6 +275,7 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
   opts.samples = o.has_samples() ? o.samples() : IsolineOptions{}.samples;
   opts.plm_subdivisions = o.has_plm_subdivisions() ? o.plm_subdivisions() : IsolineOptions{}.plm_subdivisions;
   opts.tolerance = o.tolerance();
+  opts.max_points = req.max_output_points;
   switch (o.hidden_search()) {
     case v1::ExtractOptions::HIDDEN_SEARCH_FULL:
       opts.find_hidden_components = true;

@@ -31,6 +31,7 @@ struct JobRequest {
   std::unique_ptr<wire::MeshAssembler> mesh;         ///< Otherwise the streamed mesh.
   std::unique_ptr<wire::DataAssembler> data;         ///< The field's data arrays (may be empty).
   std::unique_ptr<Field> expression;                 ///< Expression fields, parsed at header time.
+  uint64_t max_output_points = 0;                    ///< --max_output_points (0 = no cap).
 };
 
 /// Where a job's outputs go.

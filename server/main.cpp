@@ -21,6 +21,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <cstdio>
 #include <filesystem>
@@ -31,6 +32,7 @@
 #include <thread>
 
 #include "core/allocator.h"
+#include "core/isolines.h"
 #include "core/parallel.h"
 #include "server/admission.h"
 #include "server/mesh_cache.h"
@@ -46,14 +48,25 @@ ABSL_FLAG(std::string, port_file, "",
 ABSL_FLAG(uint32_t, workers, 0, "Threads of the worker pool all jobs share; 0 = hardware threads");
 ABSL_FLAG(uint32_t, max_concurrent_jobs, 4, "Jobs admitted at once; more get RESOURCE_EXHAUSTED");
 ABSL_FLAG(uint64_t, max_inflight_bytes, uint64_t{4} << 30,
-          "Input bytes (meshes and field data, as announced by headers) held across all calls");
+          "Input bytes (meshes and field data) held across all calls: what each has received, and a "
+          "job's whole announced input once it computes; a header announcing more than is free is refused");
+ABSL_FLAG(uint32_t, max_concurrent_uploads, 16, "UploadMesh calls receiving at once; more get RESOURCE_EXHAUSTED");
+ABSL_FLAG(uint32_t, max_calls_per_peer, 128,
+          "Run and UploadMesh calls one peer host (address without port) may have open at once");
+ABSL_FLAG(double, input_idle_timeout_seconds, 30,
+          "A call whose input sees no message for this long before it is complete is ended with "
+          "DEADLINE_EXCEEDED; 0 = never");
 ABSL_FLAG(uint64_t, max_faces, 20'000'000, "Faces per mesh");
 ABSL_FLAG(uint64_t, max_vertices, 20'000'000, "Vertices per mesh");
 ABSL_FLAG(uint64_t, max_isovalues, 4096, "Isovalues per job");
-ABSL_FLAG(uint64_t, max_samples, 1000, "Samples per edge (power) and subdivisions (plm) per job");
+ABSL_FLAG(uint64_t, max_samples, 1000,
+          "Samples per edge (power) per job, at most 1000 (plm_subdivisions has the core's fixed cap, 256)");
 ABSL_FLAG(uint64_t, max_sample_points, 64'000'000,
           "Field samples per job, estimated as vertices + 3 x faces x samples (+ PLM's interior nodes)");
 ABSL_FLAG(uint64_t, max_picture_pixels, 64'000'000, "Pixels of a requested picture");
+ABSL_FLAG(uint64_t, max_output_points, 10'000'000,
+          "Curve points (crossings and interior points) a job may make over all its isovalues; the job "
+          "gets RESOURCE_EXHAUSTED as soon as a stage would make more (a fine --tolerance, say); 0 = no cap");
 ABSL_FLAG(uint32_t, max_message_bytes, 8u << 20,
           "Largest message received (>= 4 MiB); clients send chunks of ~1 MiB, messages of at most 4 MiB");
 ABSL_FLAG(uint32_t, receive_window_bytes, 2u << 20,
@@ -163,6 +176,15 @@ int run() {
   if (cert.empty() != key.empty()) throw std::invalid_argument("--tls_cert and --tls_key go together");
   if (!client_ca.empty() && cert.empty()) throw std::invalid_argument("--tls_client_ca needs --tls_cert and --tls_key");
   if (absl::GetFlag(FLAGS_max_concurrent_jobs) == 0) throw std::invalid_argument("--max_concurrent_jobs must be >= 1");
+  if (absl::GetFlag(FLAGS_max_samples) > static_cast<uint64_t>(kMaxSamples))
+    throw std::invalid_argument("--max_samples is " + std::to_string(absl::GetFlag(FLAGS_max_samples)) +
+                                ": the extraction takes at most " + std::to_string(kMaxSamples));
+  {
+    const double idle = absl::GetFlag(FLAGS_input_idle_timeout_seconds);
+    if (!(idle >= 0 && idle <= 86400))
+      throw std::invalid_argument("--input_idle_timeout_seconds must be in [0, 86400]");
+  }
+  if (absl::GetFlag(FLAGS_max_calls_per_peer) == 0) throw std::invalid_argument("--max_calls_per_peer must be >= 1");
   if (absl::GetFlag(FLAGS_max_message_bytes) < (4u << 20))
     throw std::invalid_argument("--max_message_bytes must be at least 4 MiB (what isoslice.proto promises)");
 
@@ -181,7 +203,12 @@ int run() {
 
   ThreadPool pool(absl::GetFlag(FLAGS_workers));
   Metrics metrics;
-  Admission admission(absl::GetFlag(FLAGS_max_concurrent_jobs), absl::GetFlag(FLAGS_max_inflight_bytes));
+  Admission::Caps caps;
+  caps.max_jobs = absl::GetFlag(FLAGS_max_concurrent_jobs);
+  caps.max_bytes = absl::GetFlag(FLAGS_max_inflight_bytes);
+  caps.max_uploads = absl::GetFlag(FLAGS_max_concurrent_uploads);
+  caps.max_calls_per_peer = absl::GetFlag(FLAGS_max_calls_per_peer);
+  Admission admission(caps);
   MeshCache cache(absl::GetFlag(FLAGS_mesh_cache_bytes));
   ServiceOptions opts;
   opts.limits.max_faces = absl::GetFlag(FLAGS_max_faces);
@@ -190,8 +217,11 @@ int run() {
   opts.limits.max_samples = absl::GetFlag(FLAGS_max_samples);
   opts.limits.max_sample_points = absl::GetFlag(FLAGS_max_sample_points);
   opts.limits.max_picture_pixels = absl::GetFlag(FLAGS_max_picture_pixels);
+  opts.limits.max_output_points = absl::GetFlag(FLAGS_max_output_points);
   opts.max_concurrent_jobs = absl::GetFlag(FLAGS_max_concurrent_jobs);
   opts.auth_token = token;
+  opts.input_idle_timeout = std::chrono::milliseconds(
+      static_cast<int64_t>(std::llround(absl::GetFlag(FLAGS_input_idle_timeout_seconds) * 1000)));
   IsosliceService service(opts, pool, admission, cache, metrics);
 
   grpc::EnableDefaultHealthCheckService(true);

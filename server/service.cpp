@@ -57,7 +57,7 @@ class RunReactor;
 // What the reactor and the job thread share: the output queue with its one
 // outstanding write, the cancel flag, and the job's figures for the log
 // line, written when the last of them lets go.
-class RunState final : public JobSink {
+class RunState final : public JobSink, public WatchedInput {
  public:
   RunState(IsosliceService& svc, RunReactor* reactor, std::string request_id, std::string peer)
       : svc_(svc), reactor_(reactor), request_id_(std::move(request_id)), peer_(std::move(peer)) {}
@@ -71,15 +71,33 @@ class RunState final : public JobSink {
   void finish(grpc::Status s);
   void on_write_done(bool ok);
   void on_cancel(bool deadline);
+  void end_idle(grpc::Status s) override { finish(std::move(s)); }
   bool finish_requested() {
     std::lock_guard<std::mutex> lock(mutex_);
     return finish_requested_;
   }
 
-  /// From now on a driver owns the job: it releases the ticket, not finish().
-  void hand_to_driver() {
+  /// Holds the input's ticket (from the header on).
+  void set_ticket(Admission::Ticket t) {
     std::lock_guard<std::mutex> lock(mutex_);
+    if (!finish_requested_) ticket = std::move(t);
+  }
+  /// The input has `bytes` in memory so far: held against the budget.
+  void hold_input(Admission& admission, size_t bytes) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!finish_requested_) admission.hold(ticket, bytes);
+  }
+  /// The input is complete: takes a compute slot and the announced bytes,
+  /// and from now on a driver owns the job: it releases the ticket, not
+  /// finish(). False if the call already ended; throws StatusError if no
+  /// slot is free.
+  bool hand_to_driver(Admission& admission, size_t announced) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (finish_requested_) return false;
+    admission.hold(ticket, announced);
+    admission.start_job(ticket);
     driver_ = true;
+    return true;
   }
   /// Frees the admission share before the final status goes out, so a client
   /// that sends its next job on seeing the status finds the slot free.
@@ -93,6 +111,7 @@ class RunState final : public JobSink {
   std::atomic<uint64_t> bytes_in{0};
   JobFigures figures;             // written by the job thread
   Admission::Ticket ticket;       // released with the state
+  Admission::PeerTicket peer_ticket;  // one of the peer's calls, until the state goes
   std::string mesh_name;
   size_t isovalues = 0;
 
@@ -123,18 +142,29 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
     } else if (svc.admission().draining()) {
       state_->finish({grpc::StatusCode::UNAVAILABLE, "the server is shutting down; retry on another replica"});
     } else {
+      try {
+        state_->peer_ticket = svc.admission().admit_call(ctx->peer());
+      } catch (...) {
+        state_->finish(status_from_current_exception());
+        return;
+      }
+      svc.watchdog().watch(state_);
       StartRead(&in_);
     }
   }
 
   void OnReadDone(bool ok) override {
     if (!ok) return input_ended();
+    state_->touch();
     const size_t size = in_.ByteSizeLong();
     state_->bytes_in += size;
     svc_.metrics().add_bytes_in(size);
+    if (state_->finish_requested()) return;  // ended meanwhile (idle timeout, cancel): read no more
     try {
       handle(in_);
+      if (req_) state_->hold_input(svc_.admission(), input_bytes());
     } catch (...) {
+      state_->close_input();
       return state_->finish(status_from_current_exception());
     }
     ++messages_;
@@ -144,6 +174,7 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
   void OnWriteDone(bool ok) override { state_->on_write_done(ok); }
 
   void OnCancel() override {
+    state_->close_input();
     // A client's own deadline resets the stream at about the moment the
     // server's copy (which starts a transit later) expires: count that as
     // the deadline too.
@@ -185,6 +216,7 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
     auto req = std::make_unique<JobRequest>();
     req->header = h;
     req->request_id = state_->request_id();
+    req->max_output_points = svc_.options().limits.max_output_points;
     uint64_t nv = 0, nf = 0;
     size_t cached_bytes = 0;
     if (!h.mesh_id().empty()) {
@@ -204,12 +236,14 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
       nf = h.mesh().num_faces();
     }
     check_header(h, nv, nf, svc_.options().limits);
-    const size_t bytes = announced_input_bytes(h, cached_bytes);
+    announced_bytes_ = announced_input_bytes(h, cached_bytes);
     req->data = std::make_unique<wire::DataAssembler>(wire::data_arrays(h.field(), nv));
     // An expression first: a typo should not wait for a large mesh.
     if (h.field().has_expression()) req->expression = make_expression(h.field().expression().expression());
     if (!req->cached_mesh) req->mesh = std::make_unique<wire::MeshAssembler>(h.mesh(), "mesh");
-    state_->ticket = svc_.admission().admit_job(bytes);
+    // Nothing is held for the announced bytes yet: a header that stalls
+    // must not block other jobs. They are held as they arrive.
+    state_->set_ticket(svc_.admission().admit_job_input(announced_bytes_));
     state_->mesh_name = h.mesh_name();
     state_->isovalues = h.isovalues_size();
     state_->figures.faces = nf;
@@ -217,8 +251,15 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
     req_ = std::move(req);
   }
 
+  // Input bytes in memory so far: the mesh and field data received.
+  size_t input_bytes() const {
+    return (req_->mesh ? req_->mesh->bytes() : 0) + (req_->data ? req_->data->bytes() : 0);
+  }
+
   void input_ended() {
+    state_->close_input();
     v1::JobInput().Swap(&in_);  // the last chunk's arrays, kept for reuse by reads that will not come
+    if (state_->finish_requested()) return;  // already ended (idle timeout, bad input, cancel)
     if (ctx_->IsCancelled()) return state_->finish({grpc::StatusCode::CANCELLED, "cancelled by the client"});
     try {
       if (!req_)
@@ -226,11 +267,11 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
       if (req_->mesh && !req_->mesh->complete()) req_->mesh->take();  // throws "incomplete: ..."
       if (!req_->data->complete())
         throw InvalidInput("the input ended before the field data was complete: " + req_->data->missing());
+      if (!state_->hand_to_driver(svc_.admission(), announced_bytes_)) return;
     } catch (...) {
       return state_->finish(status_from_current_exception());
     }
     IsosliceService& svc = svc_;
-    state_->hand_to_driver();
     svc.drivers().post([&svc, state = state_, req = std::shared_ptr<JobRequest>(std::move(req_))] {
       svc.running_jobs().fetch_add(1);
       grpc::Status status;
@@ -257,6 +298,7 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
   v1::JobInput in_;
   std::unique_ptr<JobRequest> req_;
   size_t messages_ = 0;
+  size_t announced_bytes_ = 0;
 };
 
 RunState::~RunState() {
@@ -358,10 +400,30 @@ void RunState::pump(std::unique_lock<std::mutex>& lock) {
 
 // ---- UploadMesh ---------------------------------------------------------------
 
+class UploadReactor;
+
+// The part of an upload that the idle watchdog may end from its thread: the
+// first finish wins, and the reactor is not touched once Finish is called.
+class UploadCall final : public WatchedInput {
+ public:
+  explicit UploadCall(UploadReactor* r) : reactor_(r) {}
+  void finish(grpc::Status s);
+  bool finished() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return reactor_ == nullptr;
+  }
+  void end_idle(grpc::Status s) override { finish(std::move(s)); }
+
+ private:
+  std::mutex mutex_;
+  UploadReactor* reactor_;
+};
+
 class UploadReactor final : public grpc::ServerReadReactor<v1::UploadInput> {
  public:
   UploadReactor(IsosliceService& svc, grpc::CallbackServerContext* ctx, v1::UploadReply* reply)
-      : svc_(svc), ctx_(ctx), reply_(reply), request_id_(request_id(ctx)), peer_(ctx->peer()) {
+      : svc_(svc), ctx_(ctx), reply_(reply), request_id_(request_id(ctx)), peer_(ctx->peer()),
+        call_(std::make_shared<UploadCall>(this)) {
     svc.live_call_count().fetch_add(1);
     ctx->AddInitialMetadata("x-request-id", request_id_);
     if (!svc.authorized(ctx)) {
@@ -369,23 +431,36 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadInput> {
     } else if (svc.admission().draining()) {
       finish({grpc::StatusCode::UNAVAILABLE, "the server is shutting down; retry on another replica"});
     } else {
+      try {
+        peer_ticket_ = svc.admission().admit_call(ctx->peer());
+      } catch (...) {
+        finish(status_from_current_exception());
+        return;
+      }
+      svc.watchdog().watch(call_);
       StartRead(&in_);
     }
   }
 
   void OnReadDone(bool ok) override {
     if (!ok) return input_ended();
+    call_->touch();
     const size_t size = in_.ByteSizeLong();
     bytes_in_ += size;
     svc_.metrics().add_bytes_in(size);
+    if (call_->finished()) return;  // ended meanwhile (idle timeout): read no more
     try {
       handle(in_);
+      if (mesh_) svc_.admission().hold(ticket_, mesh_->bytes());
     } catch (...) {
+      call_->close_input();
       return finish(status_from_current_exception());
     }
     ++messages_;
-    StartRead(&in_);
+    if (!call_->finished()) StartRead(&in_);
   }
+
+  void OnCancel() override { call_->close_input(); }
 
   void OnDone() override {
     const grpc::StatusCode code = status_.error_code();
@@ -425,6 +500,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadInput> {
                                 " bytes does not fit the mesh cache (" + std::to_string(svc_.cache().capacity()) +
                                 " bytes, --mesh_cache_bytes)");
         auto mesh = std::make_unique<wire::MeshAssembler>(h.mesh(), "mesh");
+        // An upload slot, and the bytes as they arrive (see RunReactor::on_header).
         ticket_ = svc_.admission().admit_upload(announced_mesh_bytes(h.mesh()));
         mesh_ = std::move(mesh);
         return;
@@ -439,7 +515,9 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadInput> {
   }
 
   void input_ended() {
+    call_->close_input();
     v1::UploadInput().Swap(&in_);  // as in RunReactor
+    if (call_->finished()) return;
     if (ctx_->IsCancelled()) return finish({grpc::StatusCode::CANCELLED, "cancelled by the client"});
     if (!mesh_)
       return finish({grpc::StatusCode::INVALID_ARGUMENT,
@@ -449,6 +527,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadInput> {
       try {
         auto mesh = std::make_shared<const TriangleMesh>(mesh_->take());
         mesh_.reset();
+        ticket_.release();
         const std::string id = wire::mesh_content_hash(*mesh);
         MeshCache::Inserted ins = svc_.cache().insert(id, std::move(mesh));
         reply_->set_mesh_id(id);
@@ -461,12 +540,12 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadInput> {
     });
   }
 
-  void finish(grpc::Status s) {
-    mesh_.reset();
-    ticket_.release();
-    status_ = s;
-    Finish(std::move(s));
-  }
+  // Any thread, first call wins (UploadCall::finish). The mesh and the
+  // ticket go with the reactor (OnDone), as a watchdog's finish may race
+  // the reactor's own reads.
+  void finish(grpc::Status s) { call_->finish(std::move(s)); }
+
+  friend class UploadCall;
 
   IsosliceService& svc_;
   grpc::CallbackServerContext* ctx_;
@@ -474,13 +553,27 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadInput> {
   const std::string request_id_, peer_;
   const Clock::time_point start_ = Clock::now();
   v1::UploadInput in_;
+  std::shared_ptr<UploadCall> call_;
   std::unique_ptr<wire::MeshAssembler> mesh_;
   Admission::Ticket ticket_;
+  Admission::PeerTicket peer_ticket_;
   grpc::Status status_;
   std::string name_;
   uint64_t faces_ = 0, vertices_ = 0, bytes_in_ = 0;
   size_t messages_ = 0;
 };
+
+void UploadCall::finish(grpc::Status s) {
+  UploadReactor* r;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!reactor_) return;
+    r = reactor_;
+    reactor_ = nullptr;
+  }
+  r->status_ = s;
+  r->Finish(std::move(s));
+}
 
 void add_parameter(v1::FieldKind* k, const char* name, const char* type, const char* description) {
   v1::Parameter* p = k->add_parameters();
@@ -629,7 +722,8 @@ IsosliceService::IsosliceService(const ServiceOptions& opts, ThreadPool& pool, A
       cache_(cache),
       metrics_(metrics),
       drivers_(static_cast<unsigned>(std::max<size_t>(1, opts.max_concurrent_jobs))),
-      uploads_(1) {}
+      uploads_(1),
+      watchdog_(opts.input_idle_timeout) {}
 
 IsosliceService::~IsosliceService() = default;
 

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -21,6 +22,7 @@
 
 #include "isoslice/v1/isoslice.grpc.pb.h"
 #include "server/admission.h"
+#include "server/idle_watchdog.h"
 #include "server/mesh_cache.h"
 #include "server/metrics.h"
 
@@ -51,6 +53,9 @@ struct ServiceOptions {
   size_t max_concurrent_jobs = 4;
   /// Required "authorization: Bearer TOKEN" metadata; empty = no check.
   std::string auth_token;
+  /// A Run or UploadMesh call whose input sees no message for this long
+  /// before it is complete is ended (--input_idle_timeout_seconds); 0 = never.
+  std::chrono::milliseconds input_idle_timeout{30'000};
 };
 
 class IsosliceService final : public v1::Isoslice::CallbackService {
@@ -77,6 +82,7 @@ class IsosliceService final : public v1::Isoslice::CallbackService {
   Metrics& metrics() { return metrics_; }
   TaskThreads& drivers() { return drivers_; }
   TaskThreads& uploads() { return uploads_; }
+  IdleWatchdog& watchdog() { return watchdog_; }
   std::atomic<int64_t>& computing() { return computing_; }
   std::atomic<int64_t>& running_jobs() { return running_jobs_; }
   /// Run and UploadMesh calls not yet done (OnDone), for the drain.
@@ -94,6 +100,7 @@ class IsosliceService final : public v1::Isoslice::CallbackService {
   std::atomic<int64_t> computing_{0}, running_jobs_{0}, live_calls_{0};
   TaskThreads drivers_;
   TaskThreads uploads_;  // validation, hashing and caching of uploaded meshes
+  IdleWatchdog watchdog_;
 };
 
 /// The x-request-id metadata (cut to 128 printable characters), or a new

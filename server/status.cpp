@@ -14,6 +14,10 @@ grpc::Status status_from_current_exception() {
     return e.status();
   } catch (const InvalidInput& e) {
     return {grpc::StatusCode::INVALID_ARGUMENT, e.what()};
+  } catch (const LimitExceeded& e) {
+    // The core's caps are set from server flags of the same name.
+    const std::string flag = e.cap() == "max_points" ? "--max_output_points" : "--" + e.cap();
+    return {grpc::StatusCode::RESOURCE_EXHAUSTED, std::string(e.what()) + " (this server's " + flag + ")"};
   } catch (const Cancelled& e) {
     return {grpc::StatusCode::CANCELLED, e.what()};
   } catch (const IoError& e) {

@@ -106,6 +106,42 @@ TEST(CutMesh, SteinerPointsReduceThinTrianglesAndKeepTheArea) {
   EXPECT_EQ(boundary(b.cut.bands[0]), boundary(b.cut.bands[1]));
 }
 
+// Tens of thousands of curve points in one face (a fine tolerance): the
+// cut's triangulation took cubic time in them before (82 s for 3841 points;
+// 36865 would run for hours). The bands must still tile the face exactly,
+// with the curve as their common boundary.
+TEST(CutMesh, OneFaceWithThousandsOfCurvePointsIsCutExactly) {
+  TriangleMesh tri;
+  tri.positions = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  tri.triangles = {0, 1, 2};
+  auto field = make_expression_field("x^2+y");
+  IsolineOptions io;
+  io.tolerance = 1e-12;
+  Sliced s;
+  s.iso = extract_isolines(tri, *field, std::vector<double>{0.3}, io);
+  ASSERT_EQ(s.iso.polylines.size(), 1u);
+  ASSERT_GT(s.iso.polylines[0].points.size(), 30000u);
+  s.cut = cut_mesh(tri, s.iso, *field);
+  ASSERT_EQ(s.cut.bands.size(), 2u);
+  EXPECT_EQ(s.cut.stats.skipped_faces, 0u);
+  EXPECT_EQ(s.cut.stats.band_mismatches, 0u);
+  EXPECT_NEAR(s.cut.stats.area_out, 0.5, 1e-12);
+  // The seam: boundary edges of the two bands other than the triangle's
+  // own sides are the same segments, one per curve segment.
+  auto inner = [](const TriangleMesh& m) {
+    std::multiset<Segment> out;
+    for (const Segment& sg : boundary(m)) {
+      auto on_side = [](const Point& p) { return std::get<1>(p) == 0 || std::get<0>(p) == 0 ||
+                                                 std::abs(std::get<0>(p) + std::get<1>(p) - 1) < 1e-15; };
+      if (!(on_side(sg.first) && on_side(sg.second))) out.insert(sg);
+    }
+    return out;
+  };
+  const auto below = inner(s.cut.bands[0]), above = inner(s.cut.bands[1]);
+  EXPECT_EQ(below, above);
+  EXPECT_GE(below.size(), s.iso.polylines[0].points.size() - 3);
+}
+
 TEST(CutMesh, EveryOutputFaceLiesInItsBand) {
   TriangleMesh grid = make_grid(-1, -1, 1, 1, 20, 20);
   const std::string expr = "x^2 + y^2 + 0.3*sin(5*x)";

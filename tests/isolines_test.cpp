@@ -468,5 +468,54 @@ TEST(Isolines, WithoutTheEdgeListTheResultIsTheSame) {
   expect_same_without_edge_list(sphere, "klein", {0.0}, plm, "PLM");
 }
 
+// A face whose power diagram has an interior site on its hull (few boundary
+// sites, sin(1/x) oscillating inside): its open chains have no boundary
+// index (kInteriorSite), which was used as an index (a write at 0xFFFFFFFF,
+// SIGSEGV). Such a diagram is now set aside for the plain pairing.
+TEST(Isolines, InteriorSiteOnTheHullDoesNotIndexBySentinel) {
+  TriangleMesh tri;
+  tri.positions = {1.2486024450854956, -1.3077530733495681, 123456.789,
+                   0.24146628134304216, -0.96082265483414631, 1.222987789613335,
+                   -1.1363687910045845, 0.24902588852224072, 0.5};
+  tri.triangles = {0, 1, 2};
+  for (double reach : {4.0, 0.0}) {  // hidden search auto, full
+    IsolineOptions opts;
+    opts.hidden_search_reach = reach;
+    opts.threads = 1;
+    IsolineResult one = run(tri, "sin(1/x)", {0, -1}, opts);
+    opts.threads = 2;
+    IsolineResult two = run(tri, "sin(1/x)", {0, -1}, opts);
+    ASSERT_FALSE(one.polylines.empty());
+    ASSERT_EQ(one.polylines.size(), two.polylines.size());
+    for (size_t k = 0; k < one.polylines.size(); ++k) {
+      EXPECT_EQ(one.polylines[k].points.size(), two.polylines[k].points.size());
+      for (const Polyline& pl : {one.polylines[k]})
+        for (uint32_t f : pl.faces) EXPECT_EQ(f, 0u);
+    }
+  }
+}
+
+TEST(Isolines, PointCapStopsTheToleranceModeBeforeItMakesThePoints) {
+  TriangleMesh tri;
+  tri.positions = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  tri.triangles = {0, 1, 2};
+  IsolineOptions opts;
+  opts.tolerance = 1e-10;  // about 33000 points in the one face
+  opts.max_points = 1000;
+  try {
+    run(tri, "x^2+y", {0.3}, opts);
+    FAIL() << "no LimitExceeded";
+  } catch (const LimitExceeded& e) {
+    EXPECT_EQ(e.cap(), "max_points");
+    EXPECT_NE(std::string(e.what()).find("tolerance mode"), std::string::npos) << e.what();
+  }
+  // Without the cap the same job makes them all, each on the curve.
+  opts.max_points = 0;
+  IsolineResult r = run(tri, "x^2+y", {0.3}, opts);
+  ASSERT_EQ(r.polylines.size(), 1u);
+  EXPECT_GT(r.polylines[0].points.size(), 10000u);
+  EXPECT_LT(max_abs_error(r, "x^2+y"), 1e-9);
+}
+
 }  // namespace
 }  // namespace isoslice

@@ -1182,6 +1182,18 @@ TEST(server, RequestsOverTheCapsAreRefused) {
   h = expression_header(small, "z", {0.1});
   h.mutable_options()->set_samples(21);
   expect_exhausted(job_messages(h, &small), "max_samples");
+  // plm_subdivisions has one cap, the core's, whatever --max_samples says:
+  // 257 is INVALID_ARGUMENT from the header check, not from the core later.
+  h = expression_header(small, "z", {0.1});
+  h.mutable_options()->set_method(v1::PLM);
+  h.mutable_options()->set_plm_subdivisions(kMaxPlmSubdivisions + 1);
+  JobReply over_plm = run_job(*stub, job_messages(h, &small), 60s);
+  EXPECT_EQ(over_plm.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << over_plm.status.error_message();
+  EXPECT_NE(over_plm.status.error_message().find("header: options.plm_subdivisions is 257"), std::string::npos)
+      << over_plm.status.error_message();
+  h.mutable_options()->set_plm_subdivisions(kMaxPlmSubdivisions);  // over --max_samples=20, still admitted
+  JobReply max_plm = run_job(*stub, job_messages(h, &small), 60s);
+  EXPECT_TRUE(max_plm.status.ok()) << max_plm.status.error_message();
   h = expression_header(small, "z", {0.1});
   h.mutable_outputs()->set_picture(true);
   expect_exhausted(job_messages(h, &small), "max_picture_pixels");
@@ -1274,41 +1286,172 @@ class OpenJob {
   bool done_ = false;
 };
 
-TEST(server, TooManyConcurrentJobsOrBytesAreRefused) {
+// Polls until `metric` is above `value`.
+bool wait_metric_above(const ServerProcess& server, const std::string& metric, double value,
+                       std::chrono::seconds timeout) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (server.metric(metric) > value) return true;
+    std::this_thread::sleep_for(20ms);
+  }
+  return false;
+}
+
+TEST(server, StalledInputHoldsNoJobSlotAndOnlyWhatItReceived) {
   const TriangleMesh mesh = make_icosphere(2);  // 162 * 24 + 320 * 12 = 7728 bytes
   ServerProcess server({"--max_concurrent_jobs=1", "--max_inflight_bytes=12000"});
   auto stub = server.stub();
   const auto msgs = job_messages(expression_header(mesh, "z", {0.2}), &mesh);
+  ASSERT_GE(msgs.size(), 3u);  // header, positions, indices
   {
-    OpenJob first(*stub, msgs, 1);  // header only: admitted
-    ASSERT_TRUE(server.wait_metric("isoslice_inflight_jobs", 1, 30s)) << server.metrics();
-    EXPECT_EQ(server.metric("isoslice_queue_depth"), 1);
+    // Header and positions, no half-close: the call holds the positions'
+    // bytes, and no compute slot, so another job runs meanwhile.
+    OpenJob stalled(*stub, msgs, 2);
+    ASSERT_TRUE(wait_metric_above(server, "isoslice_inflight_bytes", 0, 30s)) << server.metrics();
+    EXPECT_LT(server.metric("isoslice_inflight_bytes"), 7728);
+    EXPECT_EQ(server.metric("isoslice_inflight_jobs"), 0);
     JobReply second = run_job(*stub, msgs, 60s);
-    EXPECT_EQ(second.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << second.status.error_message();
-    EXPECT_NE(second.status.error_message().find("--max_concurrent_jobs"), std::string::npos);
-    JobReply r = first.finish();
+    EXPECT_TRUE(second.status.ok()) << second.status.error_message();
+    JobReply r = stalled.finish();
     EXPECT_TRUE(r.status.ok()) << r.status.error_message();
   }
-  ASSERT_TRUE(server.wait_metric("isoslice_inflight_jobs", 0, 30s));
-  EXPECT_TRUE(run_job(*stub, msgs).status.ok());
-
-  // Bytes across calls: an upload holding 7728 bytes leaves too little for a job.
+  ASSERT_TRUE(server.wait_metric("isoslice_inflight_bytes", 0, 30s));
+  // Stalled upload headers that together announce far more than the budget
+  // hold nothing: a streamed job is still admitted.
   {
-    grpc::ClientContext ctx;
-    v1::UploadReply reply;
-    auto w = stub->UploadMesh(&ctx, &reply);
-    v1::UploadInput in;
-    *in.mutable_header()->mutable_mesh() = wire::mesh_info(mesh);
-    w->Write(in);
-    ASSERT_TRUE(server.wait_metric("isoslice_inflight_uploads", 1, 30s));
+    std::vector<std::unique_ptr<grpc::ClientContext>> ctxs;
+    std::vector<v1::UploadReply> replies(8);
+    std::vector<std::unique_ptr<grpc::ClientWriter<v1::UploadInput>>> writers;
+    for (int k = 0; k < 8; ++k) {
+      ctxs.push_back(std::make_unique<grpc::ClientContext>());
+      writers.push_back(stub->UploadMesh(ctxs.back().get(), &replies[k]));
+      v1::UploadInput in;
+      *in.mutable_header()->mutable_mesh() = wire::mesh_info(mesh);
+      writers.back()->Write(in);
+    }
+    ASSERT_TRUE(server.wait_metric("isoslice_inflight_uploads", 8, 30s)) << server.metrics();
+    EXPECT_EQ(server.metric("isoslice_inflight_bytes"), 0);
     JobReply job = run_job(*stub, msgs, 60s);
-    EXPECT_EQ(job.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+    EXPECT_TRUE(job.status.ok()) << job.status.error_message();
+    // An upload that sent its whole mesh (not yet half-closed) does hold it:
+    // then the job's input no longer fits.
+    for (const v1::JobInput& m : msgs)
+      if (m.has_mesh()) {
+        v1::UploadInput in;
+        *in.mutable_mesh() = m.mesh();
+        writers[0]->Write(in);
+      }
+    ASSERT_TRUE(wait_metric_above(server, "isoslice_inflight_bytes", 7000, 30s)) << server.metrics();
+    job = run_job(*stub, msgs, 60s);
+    EXPECT_EQ(job.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << job.status.error_message();
     EXPECT_NE(job.status.error_message().find("--max_inflight_bytes"), std::string::npos) << job.status.error_message();
-    ctx.TryCancel();
-    w->Finish();
+    for (auto& c : ctxs) c->TryCancel();
+    for (auto& w : writers) w->Finish();
   }
   ASSERT_TRUE(server.wait_metric("isoslice_inflight_bytes", 0, 30s));
   EXPECT_TRUE(run_job(*stub, msgs).status.ok());
+}
+
+TEST(server, ComputingJobsTakeTheSlots) {
+  ServerProcess server({"--max_concurrent_jobs=1"});
+  auto stub = server.stub();
+  const TriangleMesh small = make_icosphere(2);
+  LongJob big;
+  OpenJob running(*stub, big.messages());
+  running.writes_done();
+  ASSERT_TRUE(server.wait_metric("isoslice_inflight_jobs", 1, 60s)) << server.metrics();
+  JobReply second = run_job(*stub, job_messages(expression_header(small, "z", {0.2}), &small), 60s);
+  EXPECT_EQ(second.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << second.status.error_message();
+  EXPECT_NE(second.status.error_message().find("--max_concurrent_jobs"), std::string::npos);
+  running.context().TryCancel();
+  running.finish();
+}
+
+TEST(server, IdleInputIsEndedAfterTheTimeout) {
+  ServerProcess server({"--input_idle_timeout_seconds=0.5", "--max_concurrent_jobs=1"});
+  auto stub = server.stub();
+  const TriangleMesh mesh = make_icosphere(2);
+  const auto msgs = job_messages(expression_header(mesh, "z", {0.2}), &mesh);
+  OpenJob header_only(*stub, msgs, 1);
+  OpenJob half_mesh(*stub, msgs, 2);
+  grpc::ClientContext upload_ctx;
+  upload_ctx.set_deadline(std::chrono::system_clock::now() + 60s);
+  v1::UploadReply reply;
+  auto upload = stub->UploadMesh(&upload_ctx, &reply);
+  v1::UploadInput in;
+  *in.mutable_header()->mutable_mesh() = wire::mesh_info(mesh);
+  upload->Write(in);
+  for (OpenJob* j : {&header_only, &half_mesh}) {
+    // No half-close: the server ends the call by itself.
+    v1::JobOutput out;
+    while (j->stream().Read(&out)) {
+    }
+    const grpc::Status s = j->stream().Finish();
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << s.error_message();
+    EXPECT_NE(s.error_message().find("--input_idle_timeout_seconds"), std::string::npos) << s.error_message();
+  }
+  const grpc::Status us = upload->Finish();
+  EXPECT_EQ(us.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << us.error_message();
+  EXPECT_NE(us.error_message().find("--input_idle_timeout_seconds"), std::string::npos) << us.error_message();
+  // A well-formed job is unaffected, and the timeout does not apply once
+  // the input is complete (the job may compute for longer).
+  JobReply ok = run_job(*stub, msgs, 60s);
+  EXPECT_TRUE(ok.status.ok()) << ok.status.error_message();
+  EXPECT_TRUE(server.wait_metric("isoslice_inflight_bytes", 0, 30s));
+}
+
+TEST(server, OnePeerCannotOpenMoreThanItsShareOfCalls) {
+  ServerProcess server({"--max_calls_per_peer=2"});
+  auto stub = server.stub();
+  const TriangleMesh mesh = make_icosphere(2);
+  const auto msgs = job_messages(expression_header(mesh, "z", {0.2}), &mesh);
+  {
+    OpenJob a(*stub, msgs, 1), b(*stub, msgs, 1);
+    JobReply third;
+    // The two open calls are counted once the server has seen them.
+    for (int tries = 0; tries < 100; ++tries) {
+      third = run_job(*stub, msgs, 60s);
+      if (!third.status.ok()) break;
+      std::this_thread::sleep_for(20ms);
+    }
+    EXPECT_EQ(third.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << third.status.error_message();
+    EXPECT_NE(third.status.error_message().find("--max_calls_per_peer"), std::string::npos)
+        << third.status.error_message();
+    EXPECT_TRUE(a.finish().status.ok());
+    EXPECT_TRUE(b.finish().status.ok());
+  }
+  EXPECT_TRUE(run_job(*stub, msgs, 60s).status.ok());
+}
+
+TEST(server, OutputPointCapIsEnforcedWhileTheJobRuns) {
+  ServerProcess server({"--max_output_points=2000"});
+  auto stub = server.stub();
+  TriangleMesh tri;
+  tri.positions = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  tri.triangles = {0, 1, 2};
+  v1::JobHeader h = expression_header(tri, "x^2+y", {0.3});
+  h.mutable_options()->set_tolerance(1e-10);  // about 33000 points in one face
+  JobReply r = run_job(*stub, job_messages(h, &tri), 60s);
+  EXPECT_EQ(r.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << r.status.error_message();
+  EXPECT_NE(r.status.error_message().find("--max_output_points"), std::string::npos) << r.status.error_message();
+  h.mutable_options()->set_tolerance(1e-6);
+  JobReply ok = run_job(*stub, job_messages(h, &tri), 60s);
+  EXPECT_TRUE(ok.status.ok()) << ok.status.error_message();
+}
+
+TEST(server, FineToleranceSliceOfOneTriangleFinishes) {
+  // Thousands of curve points in one face: the cut's triangulation was
+  // cubic in them (82 s at 1e-8), and a face was one uncancellable batch.
+  ServerProcess server;
+  auto stub = server.stub();
+  TriangleMesh tri;
+  tri.positions = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  tri.triangles = {0, 1, 2};
+  v1::JobHeader h = expression_header(tri, "x^2+y", {0.3});
+  h.mutable_options()->set_tolerance(1e-10);
+  h.mutable_outputs()->set_cut(true);
+  JobReply r = run_job(*stub, job_messages(h, &tri), 120s);
+  ASSERT_TRUE(r.status.ok()) << r.status.error_message();
 }
 
 // ---- Cancellation -------------------------------------------------------------------------
@@ -1376,8 +1519,11 @@ TEST(server, SigtermDrainsInFlightJobsThenExitsZero) {
   // checks below), one computing.
   OpenJob sending(*stub, msgs, 2);
   OpenJob computing(*stub, msgs);
-  ASSERT_TRUE(server.wait_metric("isoslice_inflight_jobs", 2, 30s)) << server.metrics();
   computing.writes_done();
+  ASSERT_TRUE(server.wait_metric("isoslice_inflight_jobs", 1, 30s)) << server.metrics();
+  // The computing job holds its whole input; the other what it has sent.
+  ASSERT_TRUE(wait_metric_above(server, "isoslice_inflight_bytes", double(wire::mesh_bytes(mesh)), 30s))
+      << server.metrics();
 
   server.signal(SIGTERM);
   const auto deadline = Clock::now() + 30s;
