@@ -43,6 +43,14 @@ ABSL_FLAG(std::string, listen, "127.0.0.1:50051",
           "gRPC address, HOST:PORT (0.0.0.0:50051 for every interface, port 0 for any free port)");
 ABSL_FLAG(std::string, metrics_listen, "127.0.0.1:9090",
           "Prometheus /metrics and /healthz HTTP address, HOST:PORT; empty = off");
+ABSL_FLAG(uint32_t, metrics_threads, 2, "Threads answering complete metrics HTTP requests");
+ABSL_FLAG(uint32_t, metrics_max_connections, 256,
+          "Metrics HTTP connections open at once; one more closes the one waiting longest for its request");
+ABSL_FLAG(uint32_t, metrics_max_queued_requests, 64, "Complete metrics requests waiting for a thread; more get 503");
+ABSL_FLAG(double, metrics_timeout_seconds, 5,
+          "A metrics request must arrive whole, and its response be written, within this (not per read)");
+ABSL_FLAG(double, metrics_keep_alive_seconds, 5, "How long a kept-alive metrics connection may wait for its next request");
+ABSL_FLAG(uint32_t, metrics_keep_alive_max_requests, 100, "Requests per kept-alive metrics connection");
 ABSL_FLAG(std::string, port_file, "",
           "After binding, write 'grpc=PORT' and 'metrics=PORT' lines to this file (for port 0)");
 ABSL_FLAG(uint32_t, workers, 0, "Threads of the worker pool all jobs share; 0 = hardware threads");
@@ -147,6 +155,29 @@ void write_port_file(const std::string& path, int grpc_port, int metrics_port) {
   std::filesystem::rename(tmp, path);  // readers never see a partial file
 }
 
+std::chrono::milliseconds flag_millis(double seconds, const char* flag) {
+  if (!(seconds > 0 && seconds <= 3600))
+    throw std::invalid_argument(std::string(flag) + " must be in (0, 3600] seconds");
+  return std::chrono::milliseconds(static_cast<int64_t>(std::llround(seconds * 1000)));
+}
+
+// The metrics HTTP server's limits from their flags; throws for values
+// out of range.
+MetricsHttpOptions metrics_http_options() {
+  MetricsHttpOptions o;
+  o.threads = absl::GetFlag(FLAGS_metrics_threads);
+  o.max_connections = absl::GetFlag(FLAGS_metrics_max_connections);
+  o.max_queued_requests = absl::GetFlag(FLAGS_metrics_max_queued_requests);
+  o.read_timeout = o.write_timeout = flag_millis(absl::GetFlag(FLAGS_metrics_timeout_seconds), "--metrics_timeout_seconds");
+  o.keep_alive_timeout = flag_millis(absl::GetFlag(FLAGS_metrics_keep_alive_seconds), "--metrics_keep_alive_seconds");
+  o.keep_alive_max_requests = absl::GetFlag(FLAGS_metrics_keep_alive_max_requests);
+  if (o.threads == 0 || o.max_connections == 0 || o.max_queued_requests == 0 || o.keep_alive_max_requests == 0)
+    throw std::invalid_argument(
+        "--metrics_threads, --metrics_max_connections, --metrics_max_queued_requests and "
+        "--metrics_keep_alive_max_requests must be >= 1");
+  return o;
+}
+
 int run() {
   sigset_t set;
   sigemptyset(&set);
@@ -184,6 +215,7 @@ int run() {
     if (!(idle >= 0 && idle <= 86400))
       throw std::invalid_argument("--input_idle_timeout_seconds must be in [0, 86400]");
   }
+  metrics_http_options();  // throws for values out of range, before anything starts
   if (absl::GetFlag(FLAGS_max_calls_per_peer) == 0) throw std::invalid_argument("--max_calls_per_peer must be >= 1");
   if (absl::GetFlag(FLAGS_max_message_bytes) < (4u << 20))
     throw std::invalid_argument("--max_message_bytes must be at least 4 MiB (what isoslice.proto promises)");
@@ -260,7 +292,8 @@ int run() {
   std::unique_ptr<MetricsHttpServer> http;
   if (const std::string m = absl::GetFlag(FLAGS_metrics_listen); !m.empty())
     http = std::make_unique<MetricsHttpServer>(
-        m, [&] { return metrics.render(service.gauges()); }, [&] { return !admission.draining(); });
+        m, [&] { return metrics.render(service.gauges()); }, [&] { return !admission.draining(); },
+        metrics_http_options());
   if (!absl::GetFlag(FLAGS_port_file).empty())
     write_port_file(absl::GetFlag(FLAGS_port_file), grpc_port, http ? http->port() : 0);
 
