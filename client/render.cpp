@@ -263,6 +263,10 @@ void render_png(const RenderScene& scene, const std::string& png_path, const Ren
   set_color(cr, opts.background);
   cairo_paint(cr);
 
+  size_t work = 0;
+  auto check_cancel = [&] {
+    if ((++work & 4095) == 0 && opts.cancel && opts.cancel->load(std::memory_order_relaxed)) throw Cancelled();
+  };
   // Faces, back to front, and the depth buffer for the isolines.
   DepthBuffer zbuf(opts.width, opts.height);
   std::vector<FaceRef> order;
@@ -273,6 +277,7 @@ void render_png(const RenderScene& scene, const std::string& png_path, const Ren
     projected[k].resize(m.num_vertices());
     for (size_t v = 0; v < m.num_vertices(); ++v) projected[k][v] = proj(m.vertex(v));
     for (uint32_t f = 0; f < m.num_faces(); ++f) {
+      check_cancel();
       const Vec3 &a = projected[k][m.corner(f, 0)], &b = projected[k][m.corner(f, 1)],
                  &c = projected[k][m.corner(f, 2)];
       if (!(norm2(face_area_vector(m, f)) > 0)) continue;  // zero-area face
@@ -289,6 +294,7 @@ void render_png(const RenderScene& scene, const std::string& png_path, const Ren
   const bool edges = opts.draw_edges && total_faces <= kRenderMaxEdgeFaces;
   cairo_set_line_join(cr, CAIRO_LINE_JOIN_ROUND);
   for (const FaceRef& ref : order) {
+    check_cancel();
     const TriangleMesh& m = *meshes[ref.mesh];
     Vec3 n = normalized(face_area_vector(m, ref.face));
     if (dot(n, proj.cam.toward) < 0) n = -n;  // two-sided
@@ -339,6 +345,7 @@ void render_png(const RenderScene& scene, const std::string& png_path, const Ren
     size_t segments = pl.closed ? n : n - 1;
     if (n == 1) segments = 0;
     for (size_t s = 0; s < segments; ++s) {
+      check_cancel();
       Vec3 p = pl.points[s], q = pl.points[(s + 1) % n];
       Vec3 pp = proj(p), pq = proj(q);
       double len = std::hypot(pq.x - pp.x, pq.y - pp.y);

@@ -11,6 +11,7 @@
 // triangles at the image resolution) is drawn dimmed and dashed, or left out.
 #pragma once
 
+#include <atomic>
 #include <cstddef>
 #include <string>
 #include <string_view>
@@ -45,6 +46,9 @@ struct RenderOptions {
   double line_width = 2.0;       ///< Isoline width in pixels.
   double margin = 0.05;          ///< Free border on each side, as a fraction of min(width, height).
   RenderColor background{1, 1, 1};
+  /// If set and it becomes true: throws Cancelled (checked every few
+  /// thousand faces or segments, so a large picture stops promptly).
+  const std::atomic<bool>* cancel = nullptr;
 };
 
 /// Above this many faces the triangle edges are not drawn.

@@ -366,7 +366,9 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
       scene.mesh = &mesh;
     scene.polylines = std::move(result.polylines);  // lent, not copied
     try {
-      png = render_to_bytes(scene, render_options(h.outputs().picture_options()));
+      RenderOptions ro = render_options(h.outputs().picture_options());
+      ro.cancel = &cancel;
+      png = render_to_bytes(scene, ro);
     } catch (...) {
       result.polylines = std::move(scene.polylines);
       throw;

@@ -247,6 +247,24 @@ TEST(RenderErrors, UnwritablePath) {
   }
 }
 
+// The server lends its job's cancel flag: a large picture stops within a
+// few thousand faces, not at the end, and writes no file.
+TEST(RenderErrors, CancelStopsALargePicture) {
+  TriangleMesh sphere = make_icosphere(5);  // 20480 faces
+  std::atomic<bool> cancel{true};
+  RenderOptions opts;
+  opts.width = 64;
+  opts.height = 48;
+  opts.cancel = &cancel;
+  std::string path = temp_png("cancelled");
+  std::filesystem::remove(path);
+  EXPECT_THROW(render_png({&sphere, {}, {}}, path, opts), Cancelled);
+  EXPECT_FALSE(std::filesystem::exists(path));
+  cancel = false;
+  render_png({&sphere, {}, {}}, path, opts);
+  EXPECT_TRUE(std::filesystem::exists(path));
+}
+
 TEST(RenderErrors, InvalidScenes) {
   TriangleMesh sphere = make_icosphere(1);
   std::string path = temp_png("invalid");
