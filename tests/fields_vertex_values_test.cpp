@@ -655,6 +655,21 @@ TEST_F(VertexValuesFile, ReportsLineNumbersAndCounts) {
   EXPECT_THROW(read_vertex_values((dir_ / "missing.txt").string(), 1), IoError);
 }
 
+TEST(VertexValuesParse, ParsesContentInMemoryWithTheNameInMessages) {
+  // The last line needs no newline; a NUL is not a line end.
+  EXPECT_EQ(parse_vertex_values("# v\n1.5\n\n  -2e-3 # c\n+4\r\n0.1", 4, "mem"),
+            (std::vector<double>{1.5, -2e-3, 4, 0.1}));
+  EXPECT_EQ(error_of([] { parse_vertex_values("1\n2\n# c\nabc\n", 3, "mem"); }),
+            "mem:4: expected one number, got 'abc'");
+  // (what() ends the message at the NUL.)
+  EXPECT_EQ(error_of([] { parse_vertex_values(std::string_view("1\n2\0x", 5), 2, "mem"); }),
+            "mem:2: expected one number, got '2");
+  EXPECT_EQ(error_of([] { parse_vertex_values("1e999\n", 1, "mem"); }),
+            "mem:1: number out of range '1e999'");
+  EXPECT_EQ(error_of([] { parse_vertex_values("", 1, "mem"); }), "mem: 0 values for 1 vertices");
+  EXPECT_TRUE(parse_vertex_values("\n# nothing\n", 0, "mem").empty());
+}
+
 TEST(VertexValuesFileData, ReadsTheCheckedInSample) {
   const TriangleMesh m = make_grid(0, 0, 1, 1, 1, 1);  // 4 vertices
   const auto v = read_vertex_values(std::string(ISOSLICE_TEST_DATA) + "/vertex_values_square.txt",

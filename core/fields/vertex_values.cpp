@@ -534,15 +534,16 @@ const std::vector<double>& VertexValuesField::vertex_values() const { return imp
 
 // ---------------------------------------------------------------------------
 
-std::vector<double> read_vertex_values(const std::string& path, size_t expected) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError("cannot open vertex values file '" + path + "'");
+std::vector<double> parse_vertex_values(std::string_view data, size_t expected,
+                                        const std::string& name) {
   std::vector<double> values;
-  std::string line;
   size_t line_no = 0;
-  while (std::getline(in, line)) {
+  while (!data.empty()) {
     ++line_no;
-    if (const size_t hash = line.find('#'); hash != std::string::npos) line.resize(hash);
+    const size_t nl = data.find('\n');
+    std::string_view line = data.substr(0, nl);
+    data.remove_prefix(nl == std::string_view::npos ? data.size() : nl + 1);
+    if (const size_t hash = line.find('#'); hash != std::string_view::npos) line = line.substr(0, hash);
     const auto is_space = [](char ch) {
       return ch == ' ' || ch == '\t' || ch == '\r' || ch == '\v' || ch == '\f';
     };
@@ -555,23 +556,30 @@ std::vector<double> read_vertex_values(const std::string& path, size_t expected)
     if (*first == '+') ++first;  // from_chars does not take a leading '+'
     double v = 0;
     const auto res = std::from_chars(first, last, v);
-    const std::string token = line.substr(b, e - b);
+    const std::string token(line.substr(b, e - b));
     if (res.ec == std::errc::result_out_of_range)
-      throw InvalidInput(path + ":" + std::to_string(line_no) + ": number out of range '" +
+      throw InvalidInput(name + ":" + std::to_string(line_no) + ": number out of range '" +
                          token + "'");
     if (res.ec != std::errc() || res.ptr != last)
-      throw InvalidInput(path + ":" + std::to_string(line_no) + ": expected one number, got '" +
+      throw InvalidInput(name + ":" + std::to_string(line_no) + ": expected one number, got '" +
                          (token.size() > 60 ? token.substr(0, 60) + "..." : token) + "'");
     if (!std::isfinite(v))
-      throw InvalidInput(path + ":" + std::to_string(line_no) + ": value is not finite ('" +
+      throw InvalidInput(name + ":" + std::to_string(line_no) + ": value is not finite ('" +
                          token + "')");
     values.push_back(v);
   }
-  if (in.bad()) throw IoError("error reading vertex values file '" + path + "'");
   if (values.size() != expected)
-    throw InvalidInput(path + ": " + std::to_string(values.size()) + " values for " +
+    throw InvalidInput(name + ": " + std::to_string(values.size()) + " values for " +
                        std::to_string(expected) + " vertices");
   return values;
+}
+
+std::vector<double> read_vertex_values(const std::string& path, size_t expected) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError("cannot open vertex values file '" + path + "'");
+  const std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (in.bad()) throw IoError("error reading vertex values file '" + path + "'");
+  return parse_vertex_values(data, expected, path);
 }
 
 }  // namespace isoslice

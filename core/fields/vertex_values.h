@@ -63,6 +63,7 @@
 #include <memory>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/field.h"
@@ -146,5 +147,10 @@ std::vector<Vec3> estimate_vertex_gradients(
 /// `expected` ("values.txt: 99 values for 100 vertices"). PLY vertex
 /// properties are not read.
 std::vector<double> read_vertex_values(const std::string& path, size_t expected);
+
+/// read_vertex_values on content already in memory: the same rules and
+/// messages, with `name` in place of the path (no IoError).
+std::vector<double> parse_vertex_values(std::string_view data, size_t expected,
+                                        const std::string& name);
 
 }  // namespace isoslice
