@@ -313,8 +313,8 @@ void GeodesicDistanceField::Impl::build_heat() {
     throw InvalidInput("geodesic: the heat method needs a connected mesh, this one has " +
                        std::to_string(components) + " components; use the exact method");
 
-  auto [dmap, created] = sm.add_property_map<VD, double>("v:isoslice_geodesic", 0.0);
-  (void)created;
+  // Not a structured binding: clang before 16 cannot capture one in the lambda.
+  auto dmap = sm.add_property_map<VD, double>("v:isoslice_geodesic", 0.0).first;
   auto run = [&](auto& solver) {
     for (const GeodesicSource& s : sources) solver.add_source(VD(to_sm[s.vertex]));
     solver.estimate_geodesic_distances(dmap);
