@@ -23,10 +23,31 @@ target_compile_options(isoslice_warnings INTERFACE -Wall -Wextra)
 if(ISOSLICE_WERROR)
   target_compile_options(isoslice_warnings INTERFACE -Werror)
 endif()
+# With clang, UBSan stops at its first report (as ASan and TSan do), so no
+# test passes with one, and tests/sanitizers/ubsan-ignorelist.txt leaves out
+# the third-party report it would stop at. gcc has no ignore list: there
+# UBSan reports and goes on (server_test reads the server's reports).
+set(_isoslice_ignorelist ${PROJECT_SOURCE_DIR}/tests/sanitizers/ubsan-ignorelist.txt)
 if(ISOSLICE_SANITIZE)
   string(REPLACE ";" "," _san "${ISOSLICE_SANITIZE}")
   target_compile_options(isoslice_warnings INTERFACE -fsanitize=${_san} -fno-omit-frame-pointer)
+  if(CMAKE_CXX_COMPILER_ID MATCHES "Clang" AND _san MATCHES "undefined")
+    target_compile_options(isoslice_warnings INTERFACE
+      -fno-sanitize-recover=undefined -fsanitize-ignorelist=${_isoslice_ignorelist})
+  endif()
   target_link_options(isoslice_warnings INTERFACE -fsanitize=${_san})
+endif()
+# The fuzz build instruments every library of ours the way the targets are
+# (libFuzzer's coverage, ASan, UBSan with no recovery, libstdc++'s bounds
+# checks), so a finding deep in core/ or server/ is reported where it happens
+# and guides the fuzzer; the targets add -fsanitize=fuzzer at link time
+# (tests/fuzz/CMakeLists.txt).
+if(ISOSLICE_FUZZ AND CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  target_compile_options(isoslice_warnings INTERFACE
+    -g -fno-omit-frame-pointer -D_GLIBCXX_ASSERTIONS
+    -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+    -fsanitize-ignorelist=${_isoslice_ignorelist})
+  target_link_options(isoslice_warnings INTERFACE -fsanitize=address,undefined)
 endif()
 
 find_package(Threads REQUIRED)
