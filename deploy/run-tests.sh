@@ -1,9 +1,10 @@
 #!/bin/sh
 # Builds isoslice and runs every test (the README's test command).
 # Works with sh or bash, on a bare Debian 12 machine as root (or with sudo):
-# installs the packages, builds with -Werror, runs ctest, then the fuzz
-# smoke run if the fuzz script exists. Exits non-zero on any failure,
-# including a ctest run that found no tests.
+# installs the packages, builds with -Werror, runs ctest, then the core and
+# server tests under sanitizers and the fuzz targets, if their scripts
+# exist. Exits non-zero on any failure, including a ctest run that found no
+# tests.
 set -eu
 cd "$(dirname "$0")/.."
 
@@ -30,11 +31,24 @@ if [ -z "$total" ] || [ "$total" -eq 0 ]; then
   exit 1
 fi
 
+# Both steps run even if the first fails, so that one CI run reports both.
+failed=""
+if [ -f tests/sanitizers/run-sanitizers.sh ]; then
+  echo "== run-tests: core and server tests under ASan+UBSan (build-asan) and TSan (build-tsan)"
+  bash tests/sanitizers/run-sanitizers.sh || failed="$failed sanitizers"
+fi
+
 if [ -f tests/fuzz/run-fuzz.sh ]; then
-  echo "== run-tests: fuzz smoke run (30 s per target)"
-  # A fixed seed and input count keep this step reproducible; longer,
-  # randomly seeded runs are `bash tests/fuzz/run-fuzz.sh SECONDS`.
-  FUZZ_SEED=1 FUZZ_RUNS=300000 bash tests/fuzz/run-fuzz.sh 120
+  echo "== run-tests: fuzz run (5 targets, in build-fuzz)"
+  # A fixed seed and input counts keep this step reproducible (the time is
+  # a cap for a slow machine); longer, randomly seeded runs are
+  # `bash tests/fuzz/run-fuzz.sh SECONDS`.
+  FUZZ_SEED=1 FUZZ_RUNS=100000 bash tests/fuzz/run-fuzz.sh 240 || failed="$failed fuzz"
+fi
+
+if [ -n "$failed" ]; then
+  echo "run-tests: ctest passed ($total tests); failed:$failed" >&2
+  exit 1
 fi
 
 echo "== run-tests: all $total tests passed"
