@@ -815,7 +815,10 @@ TriangleMesh parse_ply(std::string_view data, const std::string& name) {
         }
       }
     } else {
-      // Other elements (edges, materials, ...) are skipped record by record.
+      // Other elements (edges, materials, ...) are skipped record by record;
+      // one without properties has nothing to skip (a count of 4e12 such
+      // records spun here for hours).
+      if (e.props.empty()) continue;
       for (uint64_t r = 0; r < e.count; ++r)
         for (const PlyProperty& p : e.props) {
           if (p.is_list) {

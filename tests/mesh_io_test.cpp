@@ -788,5 +788,17 @@ TEST(CoordinateRange, HugeCoordinatesAreRejectedWithTheVertex) {
   EXPECT_NO_THROW(check_coordinate_range(m));
 }
 
+// An element without properties has nothing to skip, whatever its count
+// (found by mesh_io_fuzz: a count of 4e12 spun in the skip loop for hours).
+TEST(MeshIo, PlyElementWithoutPropertiesIsSkippedAtOnce) {
+  const std::string ply =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+      "element face 1\nproperty list uchar int vertex_indices\nelement junk 4000000000000\nend_header\n"
+      "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+  TriangleMesh m = parse_mesh(ply, "ply", "junk.ply");
+  EXPECT_EQ(m.num_vertices(), 3u);
+  EXPECT_EQ(m.num_faces(), 1u);
+}
+
 }  // namespace
 }  // namespace isoslice

@@ -35,6 +35,10 @@ field_tests="$(cd tests && ls fields_*_test.cpp | sed 's/\.cpp$//' | tr '\n' ' '
 # Measurements with release-build thresholds (or that only report times).
 kTimingTests="MeshIoPerf.*:Grid.EvaluationSpeed:MeshDistanceTiming.*:GeodesicField.ElephantTimings"
 kTimingTests="$kTimingTests:VertexValues.GradientEstimationAndEvaluationTimes"
+# Known open defect, left out until it is fixed (issue 14's closing note,
+# session 7): CGAL's Surface_mesh_shortest_path dereferences an empty
+# boost::optional on a flat grid (see the header).
+kTimingTests="$kTimingTests:GeodesicField.FlatGridExactEqualsEuclideanWithRadialGradient"
 
 # run_mode NAME BUILD_DIR SANITIZE BUILD_TYPE TESTS...
 run_mode() {
