@@ -14,6 +14,8 @@
 #include <fstream>
 #include <string>
 #include <string_view>
+#include <type_traits>
+#include <vector>
 #include <unistd.h>
 
 namespace isoslice::fuzz {
@@ -32,6 +34,19 @@ namespace isoslice::fuzz {
 
 inline bool same_bits(double a, double b) {
   return std::bit_cast<uint64_t>(a) == std::bit_cast<uint64_t>(b);
+}
+
+// Element-wise equality, floating-point elements bit for bit.
+template <class T>
+bool same_array(const std::vector<T>& a, const std::vector<T>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i)
+    if constexpr (std::is_floating_point_v<T>) {
+      if (!same_bits(a[i], b[i])) return false;
+    } else if (a[i] != b[i]) {
+      return false;
+    }
+  return true;
 }
 
 /// Reads fixed-size values from the front of the input; past its end every

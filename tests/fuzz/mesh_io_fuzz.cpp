@@ -19,22 +19,12 @@
 
 namespace {
 
+using isoslice::fuzz::same_array;
 using isoslice::TriangleMesh;
 using isoslice::fuzz::fail;
 
 constexpr const char* kTarget = "mesh_io_fuzz";
 
-template <class T>
-bool same_array(const std::vector<T>& a, const std::vector<T>& b) {
-  if (a.size() != b.size()) return false;
-  for (size_t i = 0; i < a.size(); ++i)
-    if constexpr (std::is_floating_point_v<T>) {
-      if (!isoslice::fuzz::same_bits(a[i], b[i])) return false;
-    } else if (a[i] != b[i]) {
-      return false;
-    }
-  return true;
-}
 
 void check_round_trip(const TriangleMesh& mesh, const char* format) {
   const std::string ext = std::string(format) == "stl" ? "ply" : format;

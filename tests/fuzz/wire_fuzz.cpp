@@ -52,6 +52,8 @@
 
 namespace {
 
+using isoslice::fuzz::same_array;
+
 namespace v1 = isoslice::v1;
 namespace wire = isoslice::wire;
 using isoslice::InvalidInput;
@@ -86,17 +88,6 @@ void expect_refusal(const char* where) {
          s.error_message().c_str());
 }
 
-template <class T>
-bool same_array(const std::vector<T>& a, const std::vector<T>& b) {
-  if (a.size() != b.size()) return false;
-  for (size_t i = 0; i < a.size(); ++i)
-    if constexpr (std::is_floating_point_v<T>) {
-      if (!isoslice::fuzz::same_bits(a[i], b[i])) return false;
-    } else if (a[i] != b[i]) {
-      return false;
-    }
-  return true;
-}
 
 bool same_mesh(const TriangleMesh& a, const TriangleMesh& b) {
   return same_array(a.positions, b.positions) && same_array(a.triangles, b.triangles) &&
