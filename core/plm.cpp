@@ -1,6 +1,7 @@
 #include "core/plm.h"
 
 #include <algorithm>
+#include <cmath>
 #include <unordered_map>
 
 namespace isoslice {
@@ -96,7 +97,10 @@ std::vector<PlmChain> plm_face_chains(int k, std::span<const double> boundary,
   auto crossing_point = [&](uint32_t u, uint32_t v) {
     double su = val[u], sv = val[v];
     double t = su / (su - sv);
-    return lerp(npos[u], npos[v], t);
+    // An infinite value at both ends (y/z near z = 0) gives inf/inf: the
+    // point would be NaN. Opposite finite signs keep t in [0, 1] already.
+    if (!std::isfinite(t)) t = 0.5;
+    return lerp(npos[u], npos[v], std::clamp(t, 0.0, 1.0));
   };
   std::unordered_map<uint64_t, uint32_t> starting;  // sub-edge -> segment starting there
   starting.reserve(segs.size() * 2);
