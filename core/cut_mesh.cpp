@@ -15,7 +15,6 @@
 #include <chrono>
 #include <exception>
 #include <cmath>
-#include <iterator>
 #include <map>
 #include <string>
 #include <unordered_map>

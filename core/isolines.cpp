@@ -2584,11 +2584,10 @@ IsolineResult extract_isolines(const TriangleMesh& mesh, const Field& field,
     if (opts.method == IsolineMethod::power) {
       st.unconverged_points += refine_pieces(ex, pieces, cr.crossings, c);
       if (opts.singular_points) st.singular_points += place_singular_points(ex, pieces, cr.crossings, c);
-      if (opts.tolerance > 0) {
-        enforce_tolerance(ex, pieces, cr.crossings, c, iso_points_start);
-        points_made = iso_points_start;
-        for (const CurvePiece& p : pieces) points_made += p.interior.size();
-      }
+      if (opts.tolerance > 0) enforce_tolerance(ex, pieces, cr.crossings, c, iso_points_start);
+      // Refinement and corner placement add points too.
+      points_made = iso_points_start;
+      for (const CurvePiece& p : pieces) points_made += p.interior.size();
     }
     st.seconds.refinement += seconds_since(t0);
 

@@ -236,7 +236,6 @@ Admission::PeerTicket Admission::admit_call(std::string_view peer) {
   std::lock_guard<std::mutex> lock(mutex_);
   size_t& n = calls_by_host_[host];
   if (n >= caps_.max_calls_per_peer) {
-    if (n == 0) calls_by_host_.erase(host);
     throw StatusError(grpc::StatusCode::RESOURCE_EXHAUSTED,
                       "this peer (" + host + ") has " + std::to_string(n) +
                           " calls open; this server allows at most " + std::to_string(caps_.max_calls_per_peer) +
