@@ -34,7 +34,13 @@
 // piece of their own) go to the band of their centroid value. Zero-area faces
 // without crossings are copied; zero-area faces with crossings on their edges,
 // faces whose value is NaN, and faces whose constraints CGAL rejects (never
-// seen; stats.failed_faces) are dropped and counted in skipped_faces.
+// seen; stats.failed_faces) are dropped and counted in skipped_faces. A face
+// whose rounded crossings break its boundary in its own 2D frame (crossings
+// within rounding of a sharp corner) is triangulated in the reference
+// triangle instead, where they lie exactly on their edges
+// (stats.reference_frame_faces). A face whose pieces meet each other more
+// than once per curve point (plus 64), pieces folding over each other where
+// the samples do not resolve the field, stops the cut with LimitExceeded.
 #pragma once
 
 #include <atomic>
@@ -101,6 +107,9 @@ struct CutResult {
     size_t steiner_points = 0;  ///< Quality points added inside split faces.
     size_t failed_faces = 0;    ///< Split faces dropped because CGAL rejected their
                                 ///< constraints (also in skipped_faces; should be 0).
+    size_t reference_frame_faces = 0;  ///< Split faces triangulated in the reference
+                                       ///< triangle: rounding broke their boundary in
+                                       ///< their own frame (crossings at sharp corners).
     double min_angle_degrees = 0;    ///< Smallest angle over the output triangles.
     double area_in = 0, area_out = 0;
     double seconds = 0;         ///< Wall time of cut_mesh.

@@ -29,7 +29,7 @@ class Cancelled : public std::runtime_error {
 };
 
 /// A request needs more than a configured cap allows (a service's limit on
-/// the work of one job, say); `cap` names it.
+/// the work of one job, say); `cap` names it (empty: a fixed cap of the core's).
 class LimitExceeded : public std::runtime_error {
  public:
   LimitExceeded(const std::string& what, std::string cap) : std::runtime_error(what), cap_(std::move(cap)) {}

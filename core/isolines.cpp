@@ -1175,9 +1175,13 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
       bool take_sample;
       if (j >= n) take_sample = false;
       else if (ci >= nc) take_sample = true;
-      else
-        take_sample = face_t(es.param(sample_at(j))) <=
-                      face_t(cr.crossings[crossing_at(ci)].t);
+      else {
+        // Compared in the edge's own parameter, ties mirrored when the face
+        // runs against the edge: both faces of an edge see its samples and
+        // crossings in one order (1 - t would round two close ones together).
+        const double ts = es.param(sample_at(j)), tc = cr.crossings[crossing_at(ci)].t;
+        take_sample = rev ? ts > tc : ts <= tc;
+      }
       BoundaryItem it;
       if (take_sample) {
         int jj = sample_at(j++);

@@ -43,9 +43,7 @@ if [ -f tests/fuzz/run-fuzz.sh ]; then
   # A fixed seed and input counts keep this step reproducible (the time is
   # a cap for a slow machine); longer, randomly seeded runs are
   # `bash tests/fuzz/run-fuzz.sh SECONDS`.
-  # The cut's area invariant is left out here: the cut loses area in cases
-  # core_fuzz keeps finding (an open defect, tests/fuzz/known/README.md).
-  ISOSLICE_FUZZ_SKIP_CUT_AREA=1 FUZZ_SEED=1 FUZZ_RUNS=100000 bash tests/fuzz/run-fuzz.sh 240 || failed="$failed fuzz"
+  FUZZ_SEED=1 FUZZ_RUNS=100000 bash tests/fuzz/run-fuzz.sh 240 || failed="$failed fuzz"
 fi
 
 if [ -n "$failed" ]; then

@@ -15,7 +15,9 @@ grpc::Status status_from_current_exception() {
   } catch (const InvalidInput& e) {
     return {grpc::StatusCode::INVALID_ARGUMENT, e.what()};
   } catch (const LimitExceeded& e) {
-    // The core's caps are set from server flags of the same name.
+    // The core's caps are set from server flags of the same name; an
+    // unnamed cap is the core's own.
+    if (e.cap().empty()) return {grpc::StatusCode::RESOURCE_EXHAUSTED, e.what()};
     const std::string flag = e.cap() == "max_points" ? "--max_output_points" : "--" + e.cap();
     return {grpc::StatusCode::RESOURCE_EXHAUSTED, std::string(e.what()) + " (this server's " + flag + ")"};
   } catch (const Cancelled& e) {

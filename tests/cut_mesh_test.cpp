@@ -15,6 +15,7 @@
 #include "core/errors.h"
 #include "core/fields/builtins.h"
 #include "core/fields/expression.h"
+#include "core/fields/vertex_values.h"
 #include "core/isolines.h"
 #include "core/shapes.h"
 
@@ -140,6 +141,73 @@ TEST(CutMesh, OneFaceWithThousandsOfCurvePointsIsCutExactly) {
   const auto below = inner(s.cut.bands[0]), above = inner(s.cut.bands[1]);
   EXPECT_EQ(below, above);
   EXPECT_GE(below.size(), s.iso.polylines[0].points.size() - 3);
+}
+
+// Cubic vertex values, iso 0, hidden search auto, 6 samples per edge: the
+// CLI's slice --field-vertex-values on `positions` / `corners`.
+Sliced slice_vertex_values(std::vector<double> positions, std::vector<uint32_t> corners,
+                           std::vector<double> values) {
+  TriangleMesh m;
+  m.positions = std::move(positions);
+  m.triangles = std::move(corners);
+  VertexValuesField field(m, std::move(values), {}, {});
+  IsolineOptions io;
+  io.samples = 6;
+  io.keep_pieces = io.edge_list = true;
+  Sliced s;
+  s.iso = extract_isolines(m, field, std::vector<double>{0}, io);
+  s.cut = cut_mesh(m, s.iso, field);
+  return s;
+}
+
+TEST(CutMesh, CrossingsWithinRoundingOfASharpCornerKeepTheFaceWhole) {
+  // core_fuzz: face (4 1 3) is a needle 939 long and 1 wide; two crossings
+  // lie 0.03 and 8e-12 from its sharp corner, the second rounds to just
+  // beyond the corner's other edge, the boundary constraints crossed, and the
+  // outside leaked into the face: 0.0052 of its area was in no band.
+  Sliced s = slice_vertex_values(
+      {1, 0, 0, -1, 0.34375, 0, 0, 6.2500000000000005e-32, 314.94140625, 938.720703125, 3.662109375,
+       0.02734375, 0, 0, 0, -0.00390625, -0.00025012207031249999, 0},
+      {0, 0, 0, 2, 0, 2, 4, 2, 1, 4, 1, 3, 4, 3, 0, 4, 2, 0, 5, 1, 2, 5, 3, 1}, {9375, 0, 0, 0, 0, 0});
+  EXPECT_GE(s.cut.stats.reference_frame_faces, 1u);
+  EXPECT_EQ(s.cut.stats.skipped_faces, 0u);
+  EXPECT_NEAR(s.cut.stats.area_out, s.cut.stats.area_in, 1e-12 * s.cut.stats.area_in);
+}
+
+TEST(CutMesh, CrossingsAtCornersOfExtremeValuesKeepTheFaceWhole) {
+  // core_fuzz: values from 4e-3 to 3.7e26 put crossings within 1e-15 of
+  // corners; face (3 1 5) lost 63,000 of its 588,000 area units.
+  Sliced s = slice_vertex_values(
+      {1, 0, 0, -1, 0, 0.02734375, 6.298828125, 0.3173828125, 94.23828125, 0.09423828125, 0.0318603515625,
+       9.43603515625, 0.3173828125, 94.23828125, -1, 125000, 125, 156.25},
+      {1, 2, 5, 3, 1, 5, 0, 3, 5, 0, 0, 0, 0, 2, 0, 0, 2, 0, 0, 4, 0, 0, 2, 0},
+      {0.00390625, 0.0062377929687500002, 3.6621093750000004e+26, 0, 0, 0});
+  EXPECT_GE(s.cut.stats.reference_frame_faces, 1u);
+  EXPECT_EQ(s.cut.stats.skipped_faces, 0u);
+  EXPECT_NEAR(s.cut.stats.area_out, s.cut.stats.area_in, 1e-12 * s.cut.stats.area_in);
+}
+
+TEST(CutMesh, PiecesThatFoldOverEachOtherStopTheCutQuickly) {
+  // core_fuzz: sin(5x) swings 17 times across one triangle, 8 samples per
+  // edge resolve none of it, and the tolerance mode's 31,000 points fold
+  // over each other: the cut made 11 million meeting points (50 s, 3.6 GB).
+  TriangleMesh tri;
+  tri.positions = {0, 0.03125, 18.85986328125, 21.97265625, 0, 0.0078125, 0, 1, 0};
+  tri.triangles = {0, 1, 2};
+  auto field = make_expression_field("sin((5*x))");
+  IsolineOptions io;
+  io.samples = 8;
+  io.tolerance = 1e-3 * norm(bounding_box(tri).hi - bounding_box(tri).lo);
+  io.keep_pieces = io.edge_list = true;
+  IsolineResult iso = extract_isolines(tri, *field, std::vector<double>{0, 0.5}, io);
+  ASSERT_GT(iso.stats.points, 20000u);
+  try {
+    cut_mesh(tri, iso, *field);
+    FAIL() << "the cut accepted pieces that meet millions of times";
+  } catch (const LimitExceeded& e) {
+    EXPECT_NE(std::string(e.what()).find("face 0"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("samples"), std::string::npos) << e.what();
+  }
 }
 
 TEST(CutMesh, EveryOutputFaceLiesInItsBand) {

@@ -11,6 +11,7 @@
 #include "core/errors.h"
 #include "core/fields/builtins.h"
 #include "core/fields/expression.h"
+#include "core/fields/vertex_values.h"
 #include "core/parallel.h"
 #include "core/shapes.h"
 
@@ -493,6 +494,24 @@ TEST(Isolines, InteriorSiteOnTheHullDoesNotIndexBySentinel) {
         for (uint32_t f : pl.faces) EXPECT_EQ(f, 0u);
     }
   }
+}
+
+TEST(Isolines, BothFacesOfAnEdgeOrderACrossingAtASampleAlike) {
+  // core_fuzz: a dip sample 2.6e-11 from a corner of edge 0-5 and the
+  // crossing next to it compared equal as 1 - t in the face that runs
+  // against the edge, which put the crossing on the wrong side of the
+  // sample there: that face paired neither dip crossing, and the loop around
+  // them stayed open on this closed octahedron.
+  TriangleMesh m;
+  m.positions = {1, 0.0035400390625, 0, -1, 0, 0, 0, 0, 0, 0, -1, 0, 0, 0, 100000000, 0.0009765625, 0, -1};
+  m.triangles = {0, 2, 4, 2, 1, 4, 1, 3, 4, 3, 0, 4, 2, 0, 5, 1, 2, 5, 3, 1, 5, 0, 3, 5};
+  VertexValuesField field(m, {1, -1, 0.5, 6.875e17, 0, 0}, {}, {});
+  IsolineOptions opts;
+  opts.samples = 6;
+  IsolineResult r = extract_isolines(m, field, std::vector<double>{-0.5}, opts);
+  ASSERT_EQ(r.stats.degenerate_faces, 0u);
+  ASSERT_FALSE(r.polylines.empty());
+  for (const Polyline& p : r.polylines) EXPECT_TRUE(p.closed) << p.points.size() << " points";
 }
 
 TEST(Isolines, PointCapStopsTheToleranceModeBeforeItMakesThePoints) {

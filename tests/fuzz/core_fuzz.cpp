@@ -20,8 +20,9 @@
 //    every polyline is closed; every output point is finite;
 //  - the cut's bands have the input mesh's total area (relative 1e-6, plus
 //    the rounding of points far from the origin, see area_rounding) when no
-//    face was dropped for NaN and none failed, and the vertex values stay
-//    within +-1e15 (kAreaCheckMaxValue).
+//    face was dropped for NaN and none failed;
+//  - the cut refuses (LimitExceeded: pieces folding over each other) with 1
+//    thread exactly when it does with 2.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -221,16 +222,23 @@ void check(const CoreInput& in) {
                                                                   std::to_string(one.polylines.size()));
 
   if (!in.cut) return;
-  // Known open defect (issue 14's closing note, session 7): a face crossed
-  // by many curve pieces with tens of thousands of points (a fine tolerance
-  // on a field that oscillates across the face) takes a minute in the cut's
-  // constraint insertion (tests/fuzz/known/cut-slow-many-pieces.bin). Such
-  // inputs are not cut here until that is fixed.
-  constexpr size_t kCutMaxPoints = 5000;
-  if (st.points > kCutMaxPoints) return;
   isoslice::CutOptions cut_opts;
   cut_opts.threads = 1;
-  const CutResult c1 = isoslice::cut_mesh(mesh, one, *field, cut_opts);
+  CutResult c1;
+  try {
+    c1 = isoslice::cut_mesh(mesh, one, *field, cut_opts);
+  } catch (const isoslice::LimitExceeded&) {
+    // The documented refusal of pieces that fold over each other (a field
+    // the samples do not resolve); 2 threads must refuse too.
+    cut_opts.threads = 2;
+    cut_opts.pool = &two_threads();
+    try {
+      isoslice::cut_mesh(mesh, one, *field, cut_opts);
+    } catch (const isoslice::LimitExceeded&) {
+      return;
+    }
+    fail("%s", "the cut refuses with 1 thread but not with 2");
+  }
   cut_opts.threads = 2;
   cut_opts.pool = &two_threads();
   const CutResult c2 = isoslice::cut_mesh(mesh, one, *field, cut_opts);
@@ -239,25 +247,9 @@ void check(const CoreInput& in) {
     if (!same_mesh(c1.bands[b], c2.bands[b]) || c1.band_original_vertex[b] != c2.band_original_vertex[b])
       fail("the cut's band %s differs for 1 and 2 threads", std::to_string(b));
   if (c1.stats.faces_in != mesh.num_faces()) fail("%s", "the cut counts a wrong number of input faces");
-  // Known open defect (issue 14's closing note, session 7): vertex values
-  // spanning 1e-3 to 1e26 and more lose a band region or a whole face in the
-  // cut near crossings within 1e-15 of a corner (reproducers
-  // tests/fuzz/known/cut-area-*.bin). The area is not checked there until
-  // that is fixed; everything else still is.
-  constexpr double kAreaCheckMaxValue = 1e15;
-  bool extreme_values = false;
-  if (in.vertex_values)
-    for (double v : in.values) extreme_values |= std::abs(v) > kAreaCheckMaxValue;
-  // Faces the cut drops (skipped_faces: zero area with crossings or a NaN
-  // value, by design, and the open defect of a face put in no band,
-  // tests/fuzz/known/cut-area-face-dropped.bin) leave the area unchecked too.
-  // ISOSLICE_FUZZ_SKIP_CUT_AREA=1 (the CI run) leaves the whole area check
-  // out: the cut also loses small regions with ordinary values (a 6e-6
-  // relative loss, tests/fuzz/known/cut-area-small-region.bin). Longer runs
-  // by hand keep checking it.
-  static const bool skip_area = std::getenv("ISOSLICE_FUZZ_SKIP_CUT_AREA") != nullptr;
-  if (!skip_area && st.nan_points == 0 && c1.stats.failed_faces == 0 && c1.stats.skipped_faces == 0 &&
-      !extreme_values) {
+  // The cut drops faces by design only where a value is NaN (the zero-area
+  // faces it drops have no area to lose).
+  if (st.nan_points == 0 && c1.stats.failed_faces == 0) {
     const double area_in = isoslice::surface_area(mesh);
     double area_out = 0, slack = 0;
     for (const TriangleMesh& band : c1.bands) area_out += isoslice::surface_area(band);
