@@ -264,6 +264,34 @@ TEST(GeodesicField, SeveralSourcesGiveTheMinimum) {
   std::printf("3 sources heat vs exact minimum: max error %.3g\n", worst);
 }
 
+TEST(GeodesicField, FailedHeatSolveGivesTheExactDistances) {
+  // field_io_fuzz: on an octahedron with sources at the three corners of one
+  // face, CGAL's heat solve returns DBL_MAX at every vertex, the sources
+  // included (both with and without intrinsic Delaunay).
+  TriangleMesh octahedron;
+  octahedron.positions = {1, 0, 0, -1, 0, 0, 0, 1, 0, 0, -1, 0, 0, 0, 1, 0, 0, -1};
+  octahedron.triangles = {0, 2, 4, 2, 1, 4, 1, 3, 4, 3, 0, 4, 2, 0, 5, 1, 2, 5, 3, 1, 5, 0, 3, 5};
+  std::vector<GeodesicSource> corners;
+  for (uint32_t v : {1u, 4u, 3u}) corners.push_back(GeodesicSource::at_vertex(v));
+  GeodesicDistanceField exact(octahedron, corners);
+  for (bool intrinsic : {true, false}) {
+    GeodesicOptions opts = with(Method::heat);
+    opts.heat_intrinsic_delaunay = intrinsic;
+    GeodesicDistanceField heat(octahedron, corners, opts);
+    EXPECT_EQ(heat.build_info().heat_exact_fallbacks, 1u);
+    const std::vector<double>& dh = heat.vertex_distances();
+    const std::vector<double>& de = exact.vertex_distances();
+    ASSERT_EQ(dh.size(), de.size());
+    for (size_t v = 0; v < dh.size(); ++v) EXPECT_NEAR(dh[v], de[v], 1e-12) << v;
+    for (const GeodesicSource& s : corners) EXPECT_EQ(dh[s.vertex], 0);
+  }
+  // Two of those sources: the heat solve holds, no fallback.
+  GeodesicDistanceField two(octahedron, {GeodesicSource::at_vertex(1), GeodesicSource::at_vertex(4)},
+                            with(Method::heat));
+  EXPECT_EQ(two.build_info().heat_exact_fallbacks, 0u);
+  EXPECT_EQ(two.vertex_distances()[1], 0);
+}
+
 TEST(GeodesicField, ConcurrentEvaluationIsIdentical) {
   TriangleMesh sphere = make_icosphere(4);
   for (Method m : {Method::exact, Method::heat}) {

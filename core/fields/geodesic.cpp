@@ -31,7 +31,24 @@ using SMesh = CGAL::Surface_mesh<Point3>;
 using VD = SMesh::Vertex_index;
 using FD = SMesh::Face_index;
 using HD = SMesh::Halfedge_index;
-using SPTraits = CGAL::Surface_mesh_shortest_path_traits<Kernel, SMesh>;
+// CGAL 5.5's path visitor (visit_shortest_path) intersects a cone's entry
+// line with the line to the query point and dereferences the result
+// unchecked: empty, and undefined behaviour, when the two are parallel (a
+// path along a mesh edge, as on a flat grid). Reporting that case as the
+// line itself takes CGAL's own branch for an intersection that is not a
+// point (the cone's source image stands in), which the kernel-level
+// functors, the only other users, already handle.
+struct SPTraits : CGAL::Surface_mesh_shortest_path_traits<Kernel, SMesh> {
+  struct Intersect_2 : Kernel::Intersect_2 {
+    using Kernel::Intersect_2::operator();
+    auto operator()(const Kernel::Line_2& a, const Kernel::Line_2& b) const {
+      auto hit = Kernel::Intersect_2::operator()(a, b);
+      if (!hit) hit = a;
+      return hit;
+    }
+  };
+  Intersect_2 intersect_2_object() const { return {}; }
+};
 using ShortestPath = CGAL::Surface_mesh_shortest_path<SPTraits>;
 using Bary = SPTraits::Barycentric_coordinates;
 
@@ -328,15 +345,25 @@ void GeodesicDistanceField::Impl::build_heat() {
         solver(sm);
     run(solver);
   }
-  vdist.assign(mesh.num_vertices(), kInf);
-  for (uint32_t s = 0; s < from_sm.size(); ++s) {
-    const double d = dmap[VD(s)];
-    if (!std::isfinite(d))
-      throw InternalError("geodesic: the heat method gave a non-finite distance at vertex " +
-                          std::to_string(from_sm[s]));
-    vdist[from_sm[s]] = std::max(0.0, d);
+  // A geodesic distance is at most the length of a path along edges. CGAL's
+  // solve can break that (on an octahedron with sources at one face's three
+  // corners every distance comes back as DBL_MAX); the exact vertex
+  // distances replace such a solve.
+  double edge_path_bound = 0;
+  for (size_t f = 0; f < mesh.num_faces(); ++f)
+    for (int k = 0; k < 3; ++k) edge_path_bound += norm(corner_point(f, (k + 1) % 3) - corner_point(f, k));
+  bool solved = true;
+  for (uint32_t s = 0; s < from_sm.size() && solved; ++s) solved = dmap[VD(s)] <= edge_path_bound;
+  if (!solved) {
+    sm.remove_property_map(dmap);
+    build_exact();
+    sp.reset();
+    ++info.heat_exact_fallbacks;
+  } else {
+    vdist.assign(mesh.num_vertices(), kInf);
+    for (uint32_t s = 0; s < from_sm.size(); ++s) vdist[from_sm[s]] = std::max(0.0, double(dmap[VD(s)]));
+    sm.remove_property_map(dmap);
   }
-  sm.remove_property_map(dmap);
   if (opts.heat_interpolation == GeodesicOptions::Interpolation::cubic) {
     VertexValuesOptions vo;
     vo.interpolation = VertexValuesOptions::Interpolation::cubic;  // default gradient fit

@@ -79,6 +79,8 @@ struct GeodesicBuildInfo {
   double mesh_seconds = 0;   ///< Checking the mesh and building the half-edge mesh.
   double solve_seconds = 0;  ///< exact: building the sequence tree; heat: the solve.
   size_t sources = 0;
+  size_t heat_exact_fallbacks = 0;  ///< Heat solves that failed (a distance beyond any
+                                    ///< path along edges) and took the exact vertex distances.
 };
 
 /// Geodesic distance from `sources` on a triangle mesh; see the file comment.

@@ -7,11 +7,10 @@
 # Debug here is -O1 (at -O0 the CGAL-heavy tests take tens of minutes under
 # ASan; server_test alone 13) without NDEBUG, with CGAL's own assertions off
 # as in the release build (CGAL_NDEBUG), so that CGAL runs as it ships.
-# Boost's assertions stay on: on a flat grid CGAL's Surface_mesh_shortest_path
-# dereferences an empty boost::optional (GeodesicField.FlatGridExact...,
-# undefined behaviour in the release build), and fields_geodesic_test stops
-# there until that is dealt with. The tests that time themselves against
-# release-build thresholds are left out (kTimingTests).
+# Boost's assertions stay on (they found CGAL's Surface_mesh_shortest_path
+# dereferencing an empty boost::optional on a flat grid, undefined behaviour
+# in the release build; core/fields/geodesic.cpp's SPTraits). The tests that
+# time themselves against release-build thresholds are left out (kTimingTests).
 #
 #   tests/sanitizers/run-sanitizers.sh [asan|tsan]...   (default: both)
 #
@@ -35,10 +34,6 @@ field_tests="$(cd tests && ls fields_*_test.cpp | sed 's/\.cpp$//' | tr '\n' ' '
 # Measurements with release-build thresholds (or that only report times).
 kTimingTests="MeshIoPerf.*:Grid.EvaluationSpeed:MeshDistanceTiming.*:GeodesicField.ElephantTimings"
 kTimingTests="$kTimingTests:VertexValues.GradientEstimationAndEvaluationTimes"
-# Known open defect, left out until it is fixed (issue 14's closing note,
-# session 7): CGAL's Surface_mesh_shortest_path dereferences an empty
-# boost::optional on a flat grid (see the header).
-kTimingTests="$kTimingTests:GeodesicField.FlatGridExactEqualsEuclideanWithRadialGradient"
 # Under investigation (session 7's closing note): under TSan the two open
 # calls of this test ended at once and the third was never refused; it
 # passes in the release and ASan builds.
