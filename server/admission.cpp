@@ -242,6 +242,7 @@ Admission::PeerTicket Admission::admit_call(std::string_view peer) {
                           " per peer host (--max_calls_per_peer); finish some first");
   }
   ++n;
+  ++calls_;
   PeerTicket t;
   t.owner_ = this;
   t.host_ = std::move(host);
@@ -251,7 +252,9 @@ Admission::PeerTicket Admission::admit_call(std::string_view peer) {
 void Admission::release(PeerTicket& t) {
   std::lock_guard<std::mutex> lock(mutex_);
   auto it = calls_by_host_.find(t.host_);
-  if (it != calls_by_host_.end() && --it->second == 0) calls_by_host_.erase(it);
+  if (it == calls_by_host_.end()) return;
+  --calls_;
+  if (--it->second == 0) calls_by_host_.erase(it);
 }
 
 void Admission::check_room_locked(size_t bytes, const char* what) const {
@@ -344,6 +347,10 @@ size_t Admission::uploads() const {
 size_t Admission::bytes() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return bytes_;
+}
+size_t Admission::calls() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return calls_;
 }
 
 }  // namespace isoslice::server

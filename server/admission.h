@@ -96,7 +96,8 @@ class Admission {
     bool job_ = false, upload_ = false;
   };
 
-  /// Holds one live call of a peer host until destroyed.
+  /// Holds one live call of a peer host until released or destroyed. The
+  /// server releases it just before the call's status goes out.
   class PeerTicket {
    public:
     PeerTicket() = default;
@@ -138,6 +139,8 @@ class Admission {
   size_t jobs() const;
   size_t uploads() const;
   size_t bytes() const;
+  /// Calls counted for --max_calls_per_peer, all peers together.
+  size_t calls() const;
   const Caps& caps() const { return caps_; }
 
  private:
@@ -147,7 +150,7 @@ class Admission {
   void release(PeerTicket& t);
   const Caps caps_;
   mutable std::mutex mutex_;
-  size_t jobs_ = 0, uploads_ = 0, bytes_ = 0;
+  size_t jobs_ = 0, uploads_ = 0, bytes_ = 0, calls_ = 0;
   std::map<std::string, size_t, std::less<>> calls_by_host_;
   bool draining_ = false;
 };

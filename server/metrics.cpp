@@ -109,6 +109,9 @@ std::string Metrics::render(const Gauges& g) const {
   sample(out, "isoslice_inflight_jobs", g.inflight_jobs);
   header(out, "isoslice_inflight_uploads", "gauge", "Admitted UploadMesh calls.");
   sample(out, "isoslice_inflight_uploads", g.inflight_uploads);
+  header(out, "isoslice_open_calls", "gauge",
+         "Run and UploadMesh calls counted for --max_calls_per_peer, all peers.");
+  sample(out, "isoslice_open_calls", g.open_calls);
   header(out, "isoslice_inflight_bytes", "gauge", "Input bytes reserved by admitted calls.");
   sample(out, "isoslice_inflight_bytes", g.inflight_bytes);
   header(out, "isoslice_mesh_cache_bytes", "gauge", "Bytes of meshes in the UploadMesh cache.");

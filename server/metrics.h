@@ -35,6 +35,7 @@ class Metrics {
     uint64_t workers = 0;         ///< Pool size.
     uint64_t inflight_jobs = 0;   ///< Admitted jobs.
     uint64_t inflight_uploads = 0;
+    uint64_t open_calls = 0;      ///< Run and UploadMesh calls counted for --max_calls_per_peer.
     uint64_t inflight_bytes = 0;  ///< Input bytes held by admitted jobs and uploads.
     uint64_t mesh_cache_bytes = 0, mesh_cache_entries = 0;
     bool serving = true;          ///< False while draining.

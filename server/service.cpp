@@ -105,13 +105,17 @@ class RunState final : public JobSink, public WatchedInput {
     std::lock_guard<std::mutex> lock(mutex_);
     ticket.release();
   }
+  /// Counts the call against its peer until the status goes out (pump).
+  void set_peer_ticket(Admission::PeerTicket t) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    peer_ticket_ = std::move(t);
+  }
 
   const std::string& request_id() const { return request_id_; }
   std::atomic<bool> cancel{false};
   std::atomic<uint64_t> bytes_in{0};
   JobFigures figures;             // written by the job thread
   Admission::Ticket ticket;       // released with the state
-  Admission::PeerTicket peer_ticket;  // one of the peer's calls, until the state goes
   std::string mesh_name;
   size_t isovalues = 0;
 
@@ -123,6 +127,7 @@ class RunState final : public JobSink, public WatchedInput {
   std::deque<v1::JobOutput> queue_;
   v1::JobOutput current_;  // the message being written
   RunReactor* reactor_;    // null once Finish has been called
+  Admission::PeerTicket peer_ticket_;  // one of the peer's calls, until Finish
   bool writing_ = false, finish_requested_ = false, deadline_ = false, driver_ = false;
   grpc::Status status_;
   uint64_t bytes_out_ = 0;
@@ -143,7 +148,7 @@ class RunReactor final : public grpc::ServerBidiReactor<v1::JobInput, v1::JobOut
       state_->finish({grpc::StatusCode::UNAVAILABLE, "the server is shutting down; retry on another replica"});
     } else {
       try {
-        state_->peer_ticket = svc.admission().admit_call(ctx->peer());
+        state_->set_peer_ticket(svc.admission().admit_call(ctx->peer()));
       } catch (...) {
         state_->finish(status_from_current_exception());
         return;
@@ -392,6 +397,11 @@ void RunState::pump(std::unique_lock<std::mutex>& lock) {
   }
   if (finish_requested_) {
     reactor_ = nullptr;
+    // Before the status: a client that opens its next call on seeing it
+    // must find its count down (OnDone and the state's end come later).
+    // A cancelled job's driver may still run; its compute slot and bytes
+    // stay held until it stops.
+    peer_ticket_.release();
     grpc::Status s = status_;
     lock.unlock();
     r->Finish(std::move(s));
@@ -542,7 +552,8 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::UploadInput> {
 
   // Any thread, first call wins (UploadCall::finish). The mesh and the
   // ticket go with the reactor (OnDone), as a watchdog's finish may race
-  // the reactor's own reads.
+  // the reactor's own reads; the peer ticket, which no read touches, goes
+  // with the status.
   void finish(grpc::Status s) { call_->finish(std::move(s)); }
 
   friend class UploadCall;
@@ -572,6 +583,7 @@ void UploadCall::finish(grpc::Status s) {
     reactor_ = nullptr;
   }
   r->status_ = s;
+  r->peer_ticket_.release();  // before the status, as in RunState::pump
   r->Finish(std::move(s));
 }
 
@@ -772,6 +784,7 @@ Metrics::Gauges IsosliceService::gauges() const {
   g.busy_workers = pool_.busy() + (computing > 0 ? computing : 0);
   g.workers = pool_.size();
   g.inflight_uploads = admission_.uploads();
+  g.open_calls = admission_.calls();
   g.inflight_bytes = admission_.bytes();
   g.mesh_cache_bytes = cache_.bytes();
   g.mesh_cache_entries = cache_.entries();

@@ -6,21 +6,27 @@
 // Timing: long jobs are made long by their size (many isovalues on a fine
 // sphere), and everything that waits polls with generous deadlines, so a
 // loaded 2-core machine only makes the tests slower, not flaky.
+#include <arpa/inet.h>
 #include <fcntl.h>
+#include <netinet/in.h>
 #include <signal.h>
 #include <sys/prctl.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <gtest/gtest.h>
+#include <grpcpp/create_channel_posix.h>
 #include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 #include <httplib.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <future>
@@ -133,6 +139,26 @@ class ServerProcess {
     return grpc::CreateCustomChannel(address(), creds ? creds : grpc::InsecureChannelCredentials(), args);
   }
   std::unique_ptr<v1::Isoslice::Stub> stub() const { return v1::Isoslice::NewStub(channel()); }
+
+  /// A channel over one connection from the loopback address `source`
+  /// ("127.0.0.2"): to the server another peer host than channel()'s
+  /// 127.0.0.1. Null (and a test failure) if the socket cannot be set up.
+  std::shared_ptr<grpc::Channel> channel_from(const std::string& source) const {
+    const int fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    bool ok = fd >= 0 && inet_pton(AF_INET, source.c_str(), &addr.sin_addr) == 1 &&
+              bind(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) == 0;
+    addr.sin_port = htons(static_cast<uint16_t>(grpc_port_));
+    ok = ok && inet_pton(AF_INET, "127.0.0.1", &addr.sin_addr) == 1 &&
+         connect(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) == 0;
+    if (!ok) {
+      ADD_FAILURE() << "cannot connect from " << source << ": " << std::strerror(errno);
+      if (fd >= 0) close(fd);
+      return nullptr;
+    }
+    return grpc::CreateInsecureChannelFromFd(address(), fd);  // takes the fd
+  }
 
   void signal(int sig) const { kill(pid_, sig); }
 
@@ -1401,26 +1427,60 @@ TEST(server, IdleInputIsEndedAfterTheTimeout) {
 }
 
 TEST(server, OnePeerCannotOpenMoreThanItsShareOfCalls) {
-  ServerProcess server({"--max_calls_per_peer=2"});
+  // The stub's calls all come from 127.0.0.1, one peer host. The idle
+  // timeout is far off: a and b stay open however slow the machine.
+  ServerProcess server({"--max_calls_per_peer=2", "--input_idle_timeout_seconds=600"});
   auto stub = server.stub();
   const TriangleMesh mesh = make_icosphere(2);
   const auto msgs = job_messages(expression_header(mesh, "z", {0.2}), &mesh);
   {
-    OpenJob a(*stub, msgs, 1), b(*stub, msgs, 1);
-    JobReply third;
-    // The two open calls are counted once the server has seen them.
-    for (int tries = 0; tries < 100; ++tries) {
-      third = run_job(*stub, msgs, 60s);
-      if (!third.status.ok()) break;
-      std::this_thread::sleep_for(20ms);
-    }
+    // Each open call (a header, then nothing) is counted before the next
+    // starts: gRPC may hand the server a call after one the client started
+    // later (under TSan the third was then admitted and b refused).
+    OpenJob a(*stub, msgs, 1);
+    ASSERT_TRUE(server.wait_metric("isoslice_open_calls", 1, 60s)) << server.metrics();
+    OpenJob b(*stub, msgs, 1);
+    ASSERT_TRUE(server.wait_metric("isoslice_open_calls", 2, 60s)) << server.metrics();
+    JobReply third = run_job(*stub, msgs, 60s);
     EXPECT_EQ(third.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << third.status.error_message();
     EXPECT_NE(third.status.error_message().find("--max_calls_per_peer"), std::string::npos)
         << third.status.error_message();
-    EXPECT_TRUE(a.finish().status.ok());
-    EXPECT_TRUE(b.finish().status.ok());
+    // Another peer host is served meanwhile.
+    auto other_channel = server.channel_from("127.0.0.2");
+    ASSERT_TRUE(other_channel);
+    auto other = v1::Isoslice::NewStub(other_channel);
+    JobReply elsewhere = run_job(*other, msgs, 60s);
+    EXPECT_TRUE(elsewhere.status.ok()) << elsewhere.status.error_message();
+    EXPECT_EQ(server.metric("isoslice_open_calls"), 2) << server.metrics();  // a and b
+    JobReply ra = a.finish(), rb = b.finish();
+    EXPECT_TRUE(ra.status.ok()) << ra.status.error_message();
+    EXPECT_TRUE(rb.status.ok()) << rb.status.error_message();
   }
-  EXPECT_TRUE(run_job(*stub, msgs, 60s).status.ok());
+  // A call stops counting before its status goes out.
+  EXPECT_EQ(server.metric("isoslice_open_calls"), 0) << server.metrics();
+  JobReply again = run_job(*stub, msgs, 60s);
+  EXPECT_TRUE(again.status.ok()) << again.status.error_message();
+}
+
+TEST(server, CallsOneAfterAnotherStayWithinTheirPeersShare) {
+  // A client that waits for each status before its next call has one call
+  // open at a time, so --max_calls_per_peer=1 never refuses it. (The count
+  // used to drop only once the server had cleaned the call up after its
+  // status: a quarter of these calls were refused.)
+  ServerProcess server({"--max_calls_per_peer=1"});
+  auto stub = server.stub();
+  const TriangleMesh mesh = make_icosphere(1);
+  const auto msgs = job_messages(expression_header(mesh, "z", {0.2}), &mesh);
+  std::vector<std::string> failed;
+  for (int i = 0; i < 50; ++i) {
+    JobReply r = run_job(*stub, msgs, 60s);
+    if (!r.status.ok()) failed.push_back("job " + std::to_string(i) + ": " + r.status.error_message());
+    v1::UploadReply reply;
+    const grpc::Status u = upload(*stub, mesh, reply);
+    if (!u.ok()) failed.push_back("upload " + std::to_string(i) + ": " + u.error_message());
+  }
+  EXPECT_TRUE(failed.empty()) << failed.size() << " of 100 calls failed, the first: " << failed.front();
+  EXPECT_EQ(server.metric("isoslice_open_calls"), 0) << server.metrics();
 }
 
 TEST(server, OutputPointCapIsEnforcedWhileTheJobRuns) {

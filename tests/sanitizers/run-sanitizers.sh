@@ -34,10 +34,6 @@ field_tests="$(cd tests && ls fields_*_test.cpp | sed 's/\.cpp$//' | tr '\n' ' '
 # Measurements with release-build thresholds (or that only report times).
 kTimingTests="MeshIoPerf.*:Grid.EvaluationSpeed:MeshDistanceTiming.*:GeodesicField.ElephantTimings"
 kTimingTests="$kTimingTests:VertexValues.GradientEstimationAndEvaluationTimes"
-# Under investigation (session 7's closing note): under TSan the two open
-# calls of this test ended at once and the third was never refused; it
-# passes in the release and ASan builds.
-kTimingTests="$kTimingTests:server.OnePeerCannotOpenMoreThanItsShareOfCalls"
 
 # run_mode NAME BUILD_DIR SANITIZE BUILD_TYPE TESTS...
 run_mode() {
