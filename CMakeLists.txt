@@ -20,6 +20,9 @@ option(ISOSLICE_BUILD_BENCH "Build benchmark programs" ON)
 # Warnings and sanitizers go on our own targets only, through this interface.
 add_library(isoslice_warnings INTERFACE)
 target_compile_options(isoslice_warnings INTERFACE -Wall -Wextra)
+# Debug builds check every index into a standard container (a "none"
+# sentinel used as an index stops there, not in memory it does not own).
+target_compile_definitions(isoslice_warnings INTERFACE $<$<CONFIG:Debug>:_GLIBCXX_ASSERTIONS>)
 if(ISOSLICE_WERROR)
   target_compile_options(isoslice_warnings INTERFACE -Werror)
 endif()
