@@ -57,6 +57,7 @@ find_package(Threads REQUIRED)
 
 add_subdirectory(core)
 add_subdirectory(proto)
+add_subdirectory(render)
 add_subdirectory(server)
 add_subdirectory(client)
 

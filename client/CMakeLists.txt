@@ -1,12 +1,5 @@
-# The CLI. Local mode links core; network mode (--server) links the client
-# library.
-
-# isoslice_render: PNG pictures of meshes, bands and isolines (cairo).
-find_package(PkgConfig REQUIRED)
-pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
-add_library(isoslice_render STATIC render.cpp)
-target_include_directories(isoslice_render PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(isoslice_render PUBLIC isoslice_core PkgConfig::CAIRO PRIVATE isoslice_warnings)
+# The client library and the CLI. Local mode links core; network mode
+# (--server) links the client library; pictures come from render/.
 
 # isoslice_client: the thin C++ client of the isoslice.v1 service (domain
 # types in, absl::StatusOr out). No CGAL: it links the wire helpers only.

@@ -1,19 +1,12 @@
 #include "server/job.h"
 
 #include <spdlog/spdlog.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <cctype>
-#include <cstdio>
-#include <cstdlib>
-#include <filesystem>
 #include <functional>
-#include <fstream>
-#include <iterator>
 #include <vector>
 
-#include "client/render.h"
 #include "core/allocator.h"
 #include "core/cut_mesh.h"
 #include "core/errors.h"
@@ -22,6 +15,7 @@
 #include "core/isolines.h"
 #include "core/parallel.h"
 #include "core/polyline_io.h"
+#include "render/render.h"
 
 namespace isoslice::server {
 
@@ -56,27 +50,6 @@ class Computing {
  private:
   std::atomic<int64_t>& n_;
 };
-
-// The picture as the CLI draws it, through a temporary file (render_png
-// writes files only).
-std::string render_to_bytes(const RenderScene& scene, const RenderOptions& opts) {
-  std::string path = (std::filesystem::temp_directory_path() / "isoslice-picture-XXXXXX").string();
-  std::vector<char> name(path.begin(), path.end());
-  name.push_back('\0');
-  int fd = mkstemp(name.data());
-  if (fd < 0) throw IoError("cannot create a temporary file for the picture");
-  ::close(fd);
-  path = name.data();
-  struct Unlink {
-    std::string p;
-    ~Unlink() { std::remove(p.c_str()); }
-  } unlink_later{path};
-  render_png(scene, path, opts);
-  std::ifstream in(path, std::ios::binary);
-  std::string png((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (!in.good() && !in.eof()) throw IoError("cannot read back the picture");
-  return png;
-}
 
 RenderOptions render_options(const v1::PictureOptions& p) {
   RenderOptions ro;
@@ -368,7 +341,7 @@ void run_job(JobRequest& req, ThreadPool& pool, const std::atomic<bool>& cancel,
     try {
       RenderOptions ro = render_options(h.outputs().picture_options());
       ro.cancel = &cancel;
-      png = render_to_bytes(scene, ro);
+      png = render_png_bytes(scene, ro);
     } catch (...) {
       result.polylines = std::move(scene.polylines);
       throw;

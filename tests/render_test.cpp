@@ -1,5 +1,5 @@
 // The PNG renderer: real pixel checks on a rendered unit sphere.
-#include "client/render.h"
+#include "render/render.h"
 
 #include <cairo.h>
 #include <gtest/gtest.h>
@@ -8,6 +8,8 @@
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <string>
 
 #include "core/errors.h"
@@ -197,6 +199,21 @@ TEST_F(RenderTest, BandsGetDistinctColours) {
   img.rgb(kCx, kCy - 60, r1, g1, b1);
   EXPECT_GT(b0, r0 + 30);  // band 0: blue
   EXPECT_GT(r1, b1 + 30);  // band 1: orange
+}
+
+TEST_F(RenderTest, BytesInMemoryAreTheFilesBytes) {
+  // The server sends the picture without a temporary file: the same PNG.
+  opts.view = RenderOptions::View::front;
+  RenderScene scene{&sphere, {}, {latitude_circle(0.0)}};
+  const std::string path = render(scene, "bytes");
+  std::ifstream in(path, std::ios::binary);
+  const std::string file((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string bytes = render_png_bytes(scene, opts);
+  ASSERT_GT(bytes.size(), 8u);
+  EXPECT_EQ(bytes.substr(1, 3), "PNG");
+  EXPECT_EQ(bytes, file);
+  RenderScene nothing;
+  EXPECT_THROW(render_png_bytes(nothing, opts), InvalidInput);
 }
 
 TEST(RenderErrors, UnknownView) {

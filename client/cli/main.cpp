@@ -32,7 +32,7 @@
 #include <unistd.h>
 
 #include "client/client.h"
-#include "client/render.h"
+#include "render/render.h"
 #include "core/allocator.h"
 #include "core/cut_mesh.h"
 #include "core/errors.h"

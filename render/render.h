@@ -1,6 +1,6 @@
 // Pictures of the results: a shaded view of a mesh (or of the bands of a
-// slice, in distinct colours) with the isolines on top, written as PNG with
-// cairo.
+// slice, in distinct colours) with the isolines on top, as PNG (a file or
+// bytes in memory) with cairo.
 //
 // The projection is orthographic along the chosen view and fitted to the
 // projected extent of everything drawn, with a margin. Faces are filled flat
@@ -68,6 +68,10 @@ struct RenderScene {
 /// points or out-of-range options; IoError naming the path if the PNG
 /// cannot be written.
 void render_png(const RenderScene& scene, const std::string& png_path, const RenderOptions& opts = {});
+
+/// The same picture as PNG bytes in memory (cairo's stream writer), for a
+/// service that sends it on. Throws as render_png; IoError if encoding fails.
+std::string render_png_bytes(const RenderScene& scene, const RenderOptions& opts = {});
 
 /// Parses a view name ("iso", "front", "back", "top", "bottom", "left",
 /// "right"). Throws InvalidInput naming the text and the valid names.

@@ -1,4 +1,4 @@
-#include "client/render.h"
+#include "render/render.h"
 
 #include <cairo.h>
 
@@ -204,7 +204,12 @@ std::pair<int, int> parse_render_size(std::string_view text) {
   return {parse(text.substr(0, x)), parse(text.substr(x + 1))};
 }
 
-void render_png(const RenderScene& scene, const std::string& png_path, const RenderOptions& opts) {
+namespace {
+
+using Surface = std::unique_ptr<cairo_surface_t, SurfaceDeleter>;
+
+// Draws the scene on a new image surface; `what` names the picture in errors.
+Surface draw(const RenderScene& scene, const RenderOptions& opts, const std::string& what) {
   check_options(opts);
   std::vector<const TriangleMesh*> meshes;
   bool banded = !scene.bands.empty();
@@ -252,11 +257,10 @@ void render_png(const RenderScene& scene, const std::string& png_path, const Ren
   if (!std::isfinite(proj.scale)) proj.scale = (std::min(W, H) - 2 * margin) / extent;
   proj.cx = W / 2, proj.cy = H / 2, proj.mid_u = (u0 + u1) / 2, proj.mid_v = (v0 + v1) / 2;
 
-  std::unique_ptr<cairo_surface_t, SurfaceDeleter> surface(
-      cairo_image_surface_create(CAIRO_FORMAT_ARGB32, opts.width, opts.height));
+  Surface surface(cairo_image_surface_create(CAIRO_FORMAT_ARGB32, opts.width, opts.height));
   if (cairo_surface_status(surface.get()) != CAIRO_STATUS_SUCCESS)
     throw IoError("cannot create a " + std::to_string(opts.width) + "x" +
-                  std::to_string(opts.height) + " image for " + png_path + ": " +
+                  std::to_string(opts.height) + " image for " + what + ": " +
                   cairo_status_to_string(cairo_surface_status(surface.get())));
   std::unique_ptr<cairo_t, ContextDeleter> ctx(cairo_create(surface.get()));
   cairo_t* cr = ctx.get();
@@ -378,12 +382,33 @@ void render_png(const RenderScene& scene, const std::string& png_path, const Ren
   }
 
   cairo_surface_flush(surface.get());
-  cairo_status_t st = cairo_status(cr);
+  const cairo_status_t st = cairo_status(cr);
   if (st != CAIRO_STATUS_SUCCESS)
-    throw IoError("cannot draw " + png_path + ": " + cairo_status_to_string(st));
-  st = cairo_surface_write_to_png(surface.get(), png_path.c_str());
+    throw IoError("cannot draw " + what + ": " + cairo_status_to_string(st));
+  return surface;
+}
+
+cairo_status_t append_png_bytes(void* closure, const unsigned char* data, unsigned int length) {
+  static_cast<std::string*>(closure)->append(reinterpret_cast<const char*>(data), length);
+  return CAIRO_STATUS_SUCCESS;
+}
+
+}  // namespace
+
+void render_png(const RenderScene& scene, const std::string& png_path, const RenderOptions& opts) {
+  const Surface surface = draw(scene, opts, png_path);
+  const cairo_status_t st = cairo_surface_write_to_png(surface.get(), png_path.c_str());
   if (st != CAIRO_STATUS_SUCCESS)
     throw IoError("cannot write PNG " + png_path + ": " + cairo_status_to_string(st));
+}
+
+std::string render_png_bytes(const RenderScene& scene, const RenderOptions& opts) {
+  const Surface surface = draw(scene, opts, "the picture");
+  std::string png;
+  const cairo_status_t st = cairo_surface_write_to_png_stream(surface.get(), append_png_bytes, &png);
+  if (st != CAIRO_STATUS_SUCCESS)
+    throw IoError(std::string("cannot encode the picture as PNG: ") + cairo_status_to_string(st));
+  return png;
 }
 
 }  // namespace isoslice
