@@ -12,93 +12,16 @@ if [ $# -lt 1 ]; then
 fi
 BIN="$1/isoslice"
 DATA="${2:-}"
-if [ ! -x "$BIN" ]; then
-  echo "cli_test: $BIN not found or not executable" >&2
-  exit 1
-fi
+. "$(dirname "$0")/test_lib.sh"
+require_executables cli_test "$BIN"
 
 TMP=$(mktemp -d)
 trap 'rm -rf "$TMP"' EXIT
 
-. "$(dirname "$0")/test_lib.sh"
-
-# run ARGS...: runs the CLI, leaving $rc, $TMP/stdout and $TMP/stderr.
-run() {
-  "$BIN" "$@" >"$TMP/stdout" 2>"$TMP/stderr" </dev/null
-  rc=$?
-}
-
-# expect_bad_input NAME PATTERN ARGS...: exit 2, exactly one stderr line
-# starting "isoslice: error: " and matching the extended regex PATTERN
-# (empty: any message).
-expect_bad_input() {
-  local name=$1 pattern=$2
-  shift 2
-  run "$@"
-  local lines
-  lines=$(wc -l <"$TMP/stderr")
-  local msg
-  msg=$(head -c 400 "$TMP/stderr")
-  if [ "$rc" -ne 2 ]; then
-    fail "$name" "exit code $rc, expected 2" "stderr: $msg"
-  elif [ "$lines" -ne 1 ]; then
-    fail "$name" "$lines stderr lines, expected 1" "stderr: $msg"
-  elif ! grep -q '^isoslice: error: ' "$TMP/stderr"; then
-    fail "$name" "stderr lacks the 'isoslice: error: ' prefix" "stderr: $msg"
-  elif [ -n "$pattern" ] && ! grep -Eqi -- "$pattern" "$TMP/stderr"; then
-    fail "$name" "message does not match /$pattern/" "stderr: $msg"
-  else
-    pass "$name"
-  fi
-}
-
-# expect_ok NAME ARGS...: exit 0 and nothing on stderr.
-expect_ok() {
-  local name=$1
-  shift
-  run "$@"
-  if [ "$rc" -ne 0 ]; then
-    fail "$name" "exit code $rc, expected 0" "stderr: $(head -c 400 "$TMP/stderr")"
-    return 1
-  elif [ -s "$TMP/stderr" ]; then
-    fail "$name" "unexpected stderr" "stderr: $(head -c 400 "$TMP/stderr")"
-    return 1
-  fi
-  pass "$name"
-}
-
-check() {  # check NAME COMMAND...: passes if the command succeeds.
-  local name=$1
-  shift
-  if "$@"; then pass "$name"; else fail "$name" "check failed: $*"; fi
-}
-
 # ---- Inputs ----------------------------------------------------------------
 
-# A UV sphere of radius 1: 16 rings, 32 segments, counter-clockwise outward.
-awk 'BEGIN {
-  pi = atan2(0, -1); R = 16; S = 32
-  print "v 0 0 1"
-  for (i = 1; i < R; i++) {
-    th = pi * i / R
-    for (j = 0; j < S; j++) {
-      ph = 2 * pi * j / S
-      printf "v %.12f %.12f %.12f\n", sin(th) * cos(ph), sin(th) * sin(ph), cos(th)
-    }
-  }
-  print "v 0 0 -1"
-  south = 2 + (R - 1) * S
-  for (j = 0; j < S; j++) {
-    k = (j + 1) % S
-    printf "f 1 %d %d\n", 2 + j, 2 + k
-    for (i = 1; i < R - 1; i++) {
-      a = 2 + (i - 1) * S + j; b = 2 + (i - 1) * S + k
-      c = a + S; d = b + S
-      printf "f %d %d %d\nf %d %d %d\n", a, c, d, a, d, b
-    }
-    printf "f %d %d %d\n", 2 + (R - 2) * S + j, south, 2 + (R - 2) * S + k
-  }
-}' >"$TMP/sphere.obj"
+# A UV sphere of radius 1: 16 rings, 32 segments.
+uv_sphere_obj 16 32 1 0 >"$TMP/sphere.obj"
 
 printf 'v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n' >"$TMP/index_out_of_range.obj"
 printf 'v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n' >"$TMP/nan.obj"

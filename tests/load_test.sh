@@ -20,41 +20,25 @@ fi
 LOAD="$1/isoslice-load"
 SERVER="$1/isoslice-server"
 PY=/usr/bin/python3
-if [ ! -x "$SERVER" ]; then
-  echo "load_test: $SERVER not built; skipping"
-  exit 77
-fi
-if [ ! -x "$LOAD" ]; then
-  echo "load_test: $LOAD not found or not executable" >&2
-  exit 1
-fi
+. "$(dirname "$0")/load_checks.sh"
+skip_unless_executable load_test "$SERVER"
+require_executables load_test "$LOAD"
 
 TMP=$(mktemp -d)
-SERVER_PIDS=""
 cleanup() {
-  for pid in $SERVER_PIDS; do kill -TERM "$pid" 2>/dev/null; done
-  for pid in $SERVER_PIDS; do wait_pid "$pid" 30; done
+  stop_spawned_servers 30 TERM
   rm -rf "$TMP"
 }
 trap cleanup EXIT
-
-. "$(dirname "$0")/load_checks.sh"
 
 # start_server NAME FLAGS...: starts a server on ephemeral ports, sets PORT
 # and PID.
 start_server() {
   local name=$1
   shift
-  "$SERVER" --listen=127.0.0.1:0 --metrics_listen=127.0.0.1:0 --port_file="$TMP/$name.ports" \
-    --log_level=warn "$@" >"$TMP/$name.log" 2>&1 &
-  local pid=$!
-  SERVER_PIDS="$SERVER_PIDS $pid"
-  PID=$pid
-  if ! wait_for_ports "$pid" "$TMP/$name.ports"; then
-    echo "load_test: server $name did not start:" >&2
-    cat "$TMP/$name.log" >&2
-    exit 1
-  fi
+  spawn_server load_test "$SERVER" "$TMP/$name.log" "$TMP/$name.ports" 300 \
+    --listen=127.0.0.1:0 --log_level=warn "$@"
+  PID=$SPAWNED_PID
   PORT=$(port_in "$TMP/$name.ports" grpc)
 }
 

@@ -8,20 +8,16 @@
 set -euo pipefail
 BIN=$1
 SRC=$2
+. "$SRC/tests/test_lib.sh"
 WORK=$(mktemp -d)
-SERVER_PID=
 cleanup() {
-  if [ -n "$SERVER_PID" ]; then stop_pid "$SERVER_PID" 30 || true; fi
+  stop_spawned_servers 30 TERM
   rm -rf "$WORK"
 }
 trap cleanup EXIT
-. "$SRC/tests/test_lib.sh"
 
-"$BIN/isoslice-server" --listen=127.0.0.1:0 --metrics_listen=127.0.0.1:0 --port_file="$WORK/ports" \
-  >"$WORK/server.log" 2>&1 &
-SERVER_PID=$!
-wait_for_ports "$SERVER_PID" "$WORK/ports" 300 ||
-  { echo "server did not report its ports"; cat "$WORK/server.log"; exit 1; }
+spawn_server "$(basename "$0")" "$BIN/isoslice-server" "$WORK/server.log" "$WORK/ports" 300 --listen=127.0.0.1:0
+SERVER_PID=$SPAWNED_PID
 PORT=$(port_in "$WORK/ports" metrics)
 
 status=0

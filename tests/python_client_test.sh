@@ -7,14 +7,13 @@ set -euo pipefail
 BIN=$1
 SRC=$2
 PY=/usr/bin/python3   # Debian's python3-grpcio lives here, not in other interpreters
+. "$SRC/tests/test_lib.sh"
 WORK=$(mktemp -d)
-SERVER_PID=
 cleanup() {
-  if [ -n "$SERVER_PID" ]; then stop_pid "$SERVER_PID" 30 || true; fi
+  stop_spawned_servers 30 TERM
   rm -rf "$WORK"
 }
 trap cleanup EXIT
-. "$SRC/tests/test_lib.sh"
 
 protoc --proto_path="$SRC/proto" --python_out="$WORK" --grpc_out="$WORK" \
   --plugin=protoc-gen-grpc=/usr/bin/grpc_python_plugin "$SRC/proto/isoslice/v1/isoslice.proto"
@@ -53,11 +52,8 @@ PYEOF
 "$BIN/isoslice" extract --mesh "$WORK/sphere.off" --field 'x^2 + 2*y^2 + 0.5*z' \
   --iso 0.1,0.4 --out "$WORK/local.obj" --quiet
 
-"$BIN/isoslice-server" --listen=127.0.0.1:0 --metrics_listen= --port_file="$WORK/ports" \
-  >"$WORK/server.log" 2>&1 &
-SERVER_PID=$!
-wait_for_ports "$SERVER_PID" "$WORK/ports" 200 ||
-  { echo "server did not report its port"; cat "$WORK/server.log"; exit 1; }
+spawn_server "$(basename "$0")" "$BIN/isoslice-server" "$WORK/server.log" "$WORK/ports" 200 \
+  --listen=127.0.0.1:0 --metrics_listen=
 PORT=$(port_in "$WORK/ports" grpc)
 
 "$PY" "$SRC/tests/python_client/extract_client.py" "$WORK" "127.0.0.1:$PORT" \

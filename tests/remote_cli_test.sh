@@ -18,69 +18,15 @@ fi
 BIN="$1/isoslice"
 SERVER_BIN="$1/isoslice-server"
 DATA="${2:-$(dirname "$0")/data}"
-for b in "$BIN" "$SERVER_BIN"; do
-  if [ ! -x "$b" ]; then
-    echo "remote_cli_test: $b not found or not executable" >&2
-    exit 1
-  fi
-done
+. "$(dirname "$0")/test_lib.sh"
+require_executables remote_cli_test "$BIN" "$SERVER_BIN"
 
 TMP=$(mktemp -d)
-SERVER_PIDS=()
 cleanup() {
-  for pid in "${SERVER_PIDS[@]}"; do stop_pid "$pid" 5 KILL; done
+  stop_spawned_servers 5 KILL
   rm -rf "$TMP"
 }
 trap cleanup EXIT
-
-. "$(dirname "$0")/test_lib.sh"
-
-# run ARGS...: runs the CLI, leaving $rc, $TMP/stdout and $TMP/stderr.
-run() {
-  "$BIN" "$@" >"$TMP/stdout" 2>"$TMP/stderr" </dev/null
-  rc=$?
-}
-
-# expect_ok NAME ARGS...: exit 0 and nothing on stderr.
-expect_ok() {
-  local name=$1
-  shift
-  run "$@"
-  if [ "$rc" -ne 0 ]; then
-    fail "$name" "exit code $rc, expected 0" "stderr: $(head -c 600 "$TMP/stderr")"
-    return 1
-  elif [ -s "$TMP/stderr" ]; then
-    fail "$name" "unexpected stderr" "stderr: $(head -c 600 "$TMP/stderr")"
-    return 1
-  fi
-  pass "$name"
-}
-
-# expect_error NAME CODE PATTERN ARGS...: exit CODE and exactly one stderr
-# line "isoslice: error: ..." matching the extended regex PATTERN.
-expect_error() {
-  local name=$1 code=$2 pattern=$3
-  shift 3
-  run "$@"
-  local msg lines
-  msg=$(head -c 600 "$TMP/stderr")
-  lines=$(wc -l <"$TMP/stderr")
-  if [ "$rc" -ne "$code" ]; then
-    fail "$name" "exit code $rc, expected $code" "stderr: $msg"
-  elif [ "$lines" -ne 1 ] || ! grep -q '^isoslice: error: ' "$TMP/stderr"; then
-    fail "$name" "expected one 'isoslice: error: ' line" "stderr: $msg"
-  elif ! grep -Eqi -- "$pattern" "$TMP/stderr"; then
-    fail "$name" "message does not match /$pattern/" "stderr: $msg"
-  else
-    pass "$name"
-  fi
-}
-
-check() {  # check NAME COMMAND...: passes if the command succeeds.
-  local name=$1
-  shift
-  if "$@"; then pass "$name"; else fail "$name" "check failed: $*"; fi
-}
 
 # The stats JSON without its timings and thread count, which differ per run.
 untimed() {
@@ -93,17 +39,9 @@ start_server() {
   local name=$1
   shift
   local ports="$TMP/$name.ports"
-  rm -f "$ports"
-  "$SERVER_BIN" --listen=127.0.0.1:0 --metrics_listen=127.0.0.1:0 --port_file="$ports" "$@" \
-    >"$TMP/$name.log" 2>&1 &
-  local pid=$!
-  SERVER_PIDS+=("$pid")
-  if ! wait_for_ports "$pid" "$ports" 100; then
-    echo "remote_cli_test: server $name did not start:" >&2
-    cat "$TMP/$name.log" >&2
-    exit 1
-  fi
-  printf -v "${name}_PID" '%s' "$pid"
+  : >"$TMP/$name.log"
+  spawn_server remote_cli_test "$SERVER_BIN" "$TMP/$name.log" "$ports" 100 --listen=127.0.0.1:0 "$@"
+  printf -v "${name}_PID" '%s' "$SPAWNED_PID"
   printf -v "${name}_PORT" '%s' "$(port_in "$ports" grpc)"
   printf -v "${name}_METRICS" '%s' "$(port_in "$ports" metrics)"
 }
@@ -133,34 +71,8 @@ stop_server() {
 
 # ---- Inputs ------------------------------------------------------------------
 
-# sphere R S RADIUS DX: a UV sphere (R rings, S segments), shifted by DX in x.
-sphere() {
-  awk -v R="$1" -v S="$2" -v rad="$3" -v dx="$4" 'BEGIN {
-    pi = atan2(0, -1)
-    printf "v %.12f 0 %.12f\n", dx, rad
-    for (i = 1; i < R; i++) {
-      th = pi * i / R
-      for (j = 0; j < S; j++) {
-        ph = 2 * pi * j / S
-        printf "v %.12f %.12f %.12f\n", dx + rad * sin(th) * cos(ph), rad * sin(th) * sin(ph), rad * cos(th)
-      }
-    }
-    printf "v %.12f 0 %.12f\n", dx, -rad
-    south = 2 + (R - 1) * S
-    for (j = 0; j < S; j++) {
-      k = (j + 1) % S
-      printf "f 1 %d %d\n", 2 + j, 2 + k
-      for (i = 1; i < R - 1; i++) {
-        a = 2 + (i - 1) * S + j; b = 2 + (i - 1) * S + k
-        c = a + S; d = b + S
-        printf "f %d %d %d\nf %d %d %d\n", a, c, d, a, d, b
-      }
-      printf "f %d %d %d\n", 2 + (R - 2) * S + j, south, 2 + (R - 2) * S + k
-    }
-  }'
-}
-sphere 16 32 1 0 >"$TMP/sphere.obj"        # 960 faces
-sphere 10 20 0.8 0.6 >"$TMP/ref.obj"       # reference mesh for the SDF
+uv_sphere_obj 16 32 1 0 >"$TMP/sphere.obj"        # 960 faces
+uv_sphere_obj 10 20 0.8 0.6 >"$TMP/ref.obj"       # reference mesh for the SDF
 SPHERE="$TMP/sphere.obj"
 
 # Per-vertex values: z (linear in space) and x*y + z^2 (curved).

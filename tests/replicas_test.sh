@@ -24,22 +24,18 @@ fi
 LOAD="$1/isoslice-load"
 SERVER="$1/isoslice-server"
 PY=/usr/bin/python3
-if [ ! -x "$SERVER" ]; then
-  echo "replicas_test: $SERVER not built; skipping"
-  exit 77
-fi
-if [ ! -x "$LOAD" ]; then
-  echo "replicas_test: $LOAD not found or not executable" >&2
-  exit 1
-fi
+. "$(dirname "$0")/load_checks.sh"
+skip_unless_executable replicas_test "$SERVER"
+require_executables replicas_test "$LOAD"
 
 TMP=$(mktemp -d)
 declare -A PID GRPC METRICS
-# Every child this test starts, by the PID recorded at its start: a restarted
-# replica overwrites PID[name], but the cleanup must still kill the first one.
+# The load processes this test starts; the servers are test_lib's (a
+# restarted replica overwrites PID[name], but the cleanup still stops the first).
 STARTED=()
 LOAD_PID=""
 cleanup() {
+  stop_spawned_servers 5 KILL
   for pid in "${STARTED[@]}"; do stop_pid "$pid" 5 KILL; done
   rm -rf "$TMP"
 }
@@ -47,23 +43,14 @@ trap cleanup EXIT
 # ok_jobs ends the test from inside a command substitution by a SIGTERM.
 trap 'exit 1' TERM
 
-. "$(dirname "$0")/load_checks.sh"
-
 # start_server NAME [LISTEN]: a server on LISTEN (default an ephemeral port);
 # sets PID, GRPC and METRICS of NAME from its port file.
 start_server() {
   local name=$1 listen=${2:-127.0.0.1:0}
   local ports="$TMP/$name.ports"
-  rm -f "$ports"
-  "$SERVER" --listen="$listen" --metrics_listen=127.0.0.1:0 --port_file="$ports" --workers=1 \
-    --max_concurrent_jobs=8 --log_level=warn >>"$TMP/$name.log" 2>&1 &
-  PID[$name]=$!
-  STARTED+=("${PID[$name]}")
-  if ! wait_for_ports "${PID[$name]}" "$ports"; then
-    echo "replicas_test: server $name did not start:" >&2
-    cat "$TMP/$name.log" >&2
-    exit 1
-  fi
+  spawn_server replicas_test "$SERVER" "$TMP/$name.log" "$ports" 300 \
+    --listen="$listen" --workers=1 --max_concurrent_jobs=8 --log_level=warn
+  PID[$name]=$SPAWNED_PID
   GRPC[$name]=$(port_in "$ports" grpc)
   METRICS[$name]=$(port_in "$ports" metrics)
 }
