@@ -3,9 +3,13 @@ find_package(GTest REQUIRED)
 # isoslice_test(NAME LIBS...): tests/NAME.cpp linked with gtest_main and LIBS,
 # registered with ctest test by test.
 include(GoogleTest)
+add_library(isoslice_test_support STATIC support/test_support.cpp)
+target_link_libraries(isoslice_test_support PUBLIC isoslice_base GTest::gtest PRIVATE isoslice_warnings)
+# Every test also links isoslice_test_support (tests/support/test_support.h).
 function(isoslice_test name)
   add_executable(${name} ${name}.cpp)
-  target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main isoslice_warnings)
+  target_link_libraries(${name} PRIVATE ${ARGN} isoslice_test_support GTest::gtest GTest::gtest_main
+                        isoslice_warnings)
   target_compile_definitions(${name} PRIVATE
     ISOSLICE_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
     ISOSLICE_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")

@@ -18,6 +18,7 @@
 #include "core/errors.h"
 #include "core/fields/builtins.h"
 #include "core/fields/expression.h"
+#include "tests/support/test_support.h"
 
 namespace isoslice {
 namespace {
@@ -37,11 +38,7 @@ Sample eval_at(const Field& f, Vec3 p) {
 double value_of(std::string_view expr, Vec3 p = {}) { return eval_at(ExpressionField(expr), p).value; }
 
 std::vector<Vec3> random_points(size_t n, double lo, double hi, unsigned seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> u(lo, hi);
-  std::vector<Vec3> pts(n);
-  for (Vec3& p : pts) p = {u(rng), u(rng), u(rng)};
-  return pts;
+  return test::random_points<std::mt19937_64>({{lo, lo, lo}, {hi, hi, hi}}, n, seed);
 }
 
 bool same_bits(double a, double b) { return std::bit_cast<uint64_t>(a) == std::bit_cast<uint64_t>(b); }

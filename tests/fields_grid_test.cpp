@@ -12,13 +12,13 @@
 #include <fstream>
 #include <functional>
 #include <random>
-#include <thread>
 
 #include <unistd.h>
 
 #include "core/errors.h"
 #include "core/isolines.h"
 #include "core/shapes.h"
+#include "tests/support/test_support.h"
 
 namespace isoslice {
 namespace {
@@ -55,15 +55,7 @@ double eval1(const Field& f, Vec3 p, Vec3* grad = nullptr) {
   return v;
 }
 
-std::vector<Vec3> random_points(Box3 box, size_t n, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(0, 1);
-  std::vector<Vec3> pts(n);
-  for (Vec3& p : pts)
-    p = {box.lo.x + u(rng) * (box.hi.x - box.lo.x), box.lo.y + u(rng) * (box.hi.y - box.lo.y),
-         box.lo.z + u(rng) * (box.hi.z - box.lo.z)};
-  return pts;
-}
+using test::random_points;
 
 // Spacing 0.5 and small integer coefficients: every sample is exact in float.
 const Vec3 kOrigin{-1, -0.5, 0.5};
@@ -235,16 +227,7 @@ TEST(Grid, RangeIsConservativeAndTrilinearRangeIsTheSampleHull) {
 TEST(Grid, ConcurrentEvaluationIsConsistent) {
   GridField field(sample_grid({20, 20, 20}, {0, 0, 0}, {0.1, 0.1, 0.1},
                               [](Vec3 p) { return std::sin(p.x * 7) + p.y * p.z; }));
-  const auto pts = random_points({{-0.1, -0.1, -0.1}, {2, 2, 2}}, 20000, 9);
-  std::vector<std::vector<double>> out(4, std::vector<double>(pts.size()));
-  std::vector<std::thread> th;
-  for (int t = 0; t < 4; ++t)
-    th.emplace_back([&, t] {
-      std::vector<Vec3> g(pts.size());
-      field.evaluate(pts, {}, out[t], g);
-    });
-  for (auto& t : th) t.join();
-  for (int t = 1; t < 4; ++t) EXPECT_EQ(out[t], out[0]);
+  test::expect_concurrent_evaluation_identical(field, random_points({{-0.1, -0.1, -0.1}, {2, 2, 2}}, 20000, 9));
 }
 
 TEST(Grid, EvaluationSpeed) {

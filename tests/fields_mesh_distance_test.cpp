@@ -7,16 +7,15 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <fstream>
 #include <memory>
 #include <random>
-#include <thread>
 
 #include "core/errors.h"
 #include "core/isolines.h"
 #include "core/mesh_io.h"
 #include "core/shapes.h"
+#include "tests/support/test_support.h"
 
 namespace isoslice {
 namespace {
@@ -50,11 +49,7 @@ Sample eval(const Field& f, Vec3 p) {
 }
 
 std::vector<Vec3> random_points(size_t n, double half, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(-half, half);
-  std::vector<Vec3> pts(n);
-  for (Vec3& p : pts) p = {u(rng), u(rng), u(rng)};
-  return pts;
+  return test::random_points(test::cube(half), n, seed);
 }
 
 /// The mesh without the faces for which `drop` is true.
@@ -292,20 +287,7 @@ TEST(MeshDistance, ConcurrentEvaluationIsBitIdentical) {
   const TriangleMesh sphere = make_icosphere(4);
   TriangleMesh open = without_faces(sphere, [](size_t, Vec3 c) { return c.x > 0.7; }, nullptr);
   MeshDistanceField sdf(open);
-  const std::vector<Vec3> pts = random_points(20000, 1.5, 9);
-  std::vector<double> v1(pts.size()), v2(pts.size());
-  std::vector<Vec3> g1(pts.size()), g2(pts.size());
-  sdf.evaluate(pts, {}, v1, g1);
-  const size_t half = pts.size() / 2;
-  auto run = [&](size_t b, size_t e) {
-    sdf.evaluate(std::span(pts).subspan(b, e - b), {}, std::span(v2).subspan(b, e - b),
-                 std::span(g2).subspan(b, e - b));
-  };
-  std::thread a(run, 0, half), b(run, half, pts.size());
-  a.join();
-  b.join();
-  EXPECT_EQ(std::memcmp(v1.data(), v2.data(), v1.size() * sizeof(double)), 0);
-  EXPECT_EQ(std::memcmp(g1.data(), g2.data(), g1.size() * sizeof(Vec3)), 0);
+  test::expect_concurrent_evaluation_identical(sdf, random_points(20000, 1.5, 9));
 }
 
 TEST(MeshDistance, BadInputThrowsWithUsefulMessage) {

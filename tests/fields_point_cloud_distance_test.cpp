@@ -12,11 +12,11 @@
 #include <fstream>
 #include <numbers>
 #include <random>
-#include <thread>
 
 #include "core/errors.h"
 #include "core/isolines.h"
 #include "core/shapes.h"
+#include "tests/support/test_support.h"
 
 namespace isoslice {
 namespace {
@@ -46,11 +46,7 @@ std::vector<Vec3> circle_points(size_t n, double R) {
 double circle_distance(Vec3 p, double R) { return std::hypot(std::hypot(p.x, p.y) - R, p.z); }
 
 std::vector<Vec3> random_points(size_t n, double half, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(-half, half);
-  std::vector<Vec3> pts(n);
-  for (Vec3& p : pts) p = {u(rng), u(rng), u(rng)};
-  return pts;
+  return test::random_points(test::cube(half), n, seed);
 }
 
 /// A scratch directory removed at the end of the test.
@@ -227,19 +223,10 @@ TEST(PointCloudDistance, ConcurrentEvaluationIsBitIdentical) {
   std::vector<Vec3> cloud = random_points(5000, 1.0, 3);
   PointCloudDistanceField udf(cloud);
   const std::vector<Vec3> pts = random_points(40000, 1.2, 4);
-  std::vector<double> v1(pts.size()), v2(pts.size());
-  std::vector<Vec3> g1(pts.size()), g2(pts.size());
+  test::expect_concurrent_evaluation_identical(udf, pts);
+  std::vector<double> v1(pts.size());
+  std::vector<Vec3> g1(pts.size());
   udf.evaluate(pts, {}, v1, g1);
-  const size_t half = pts.size() / 2;
-  auto run = [&](size_t b, size_t e) {
-    udf.evaluate(std::span(pts).subspan(b, e - b), {}, std::span(v2).subspan(b, e - b),
-                 std::span(g2).subspan(b, e - b));
-  };
-  std::thread a(run, 0, half), b(run, half, pts.size());
-  a.join();
-  b.join();
-  EXPECT_EQ(std::memcmp(v1.data(), v2.data(), v1.size() * sizeof(double)), 0);
-  EXPECT_EQ(std::memcmp(g1.data(), g2.data(), g1.size() * sizeof(Vec3)), 0);
   // Brute force agrees.
   for (size_t i = 0; i < 500; ++i) {
     double best = 1e300;

@@ -12,7 +12,6 @@
 #include <functional>
 #include <numeric>
 #include <random>
-#include <thread>
 
 #include <unistd.h>
 
@@ -20,6 +19,7 @@
 #include "core/errors.h"
 #include "core/isolines.h"
 #include "core/shapes.h"
+#include "tests/support/test_support.h"
 
 namespace isoslice {
 namespace {
@@ -246,15 +246,7 @@ TEST(VertexValues, ConcurrentEvaluationWithoutFacesIsConsistent) {
   VertexValuesField field(m, sample_values(m, a), {}, with(Interp::cubic));
   std::vector<Vec3> pts;
   for (size_t f = 0; f < m.num_faces(); ++f) pts.push_back(point_in_face(m, f, 0.2, 0.5));
-  std::vector<std::vector<double>> results(4, std::vector<double>(pts.size()));
-  std::vector<std::thread> threads;
-  for (int t = 0; t < 4; ++t)
-    threads.emplace_back([&, t] {
-      std::vector<Vec3> g(pts.size());
-      field.evaluate(pts, {}, results[t], g);
-    });
-  for (auto& th : threads) th.join();
-  for (int t = 1; t < 4; ++t) EXPECT_EQ(results[t], results[0]);
+  test::expect_concurrent_evaluation_identical(field, pts);
 }
 
 TEST(VertexValues, RangeBoundsTheInterpolantOnFacesInTheBox) {
