@@ -25,6 +25,17 @@ find_package(CGAL REQUIRED)
 add_library(isoslice_core STATIC
   edge_table.cpp
   isolines.cpp
+  isolines/sampling.cpp
+  isolines/plm_face.cpp
+  isolines/crossings.cpp
+  isolines/face_selection.cpp
+  isolines/hidden_loops.cpp
+  isolines/power_face.cpp
+  isolines/refinement.cpp
+  isolines/singular_points.cpp
+  isolines/tolerance.cpp
+  isolines/chaining.cpp
+  isolines/statistics.cpp
   power_diagram.cpp
   plm.cpp
   cut_mesh.cpp
