@@ -22,6 +22,8 @@ if(ISOSLICE_BUILD_TESTS)
   isoslice_test(expression_test isoslice_base)
   isoslice_test(edge_table_test isoslice_core)
   isoslice_test(isolines_test isoslice_fields isoslice_core)
+  # The extraction's stages one by one, through core/isolines/stages.h.
+  isoslice_test(isolines_stages_test isoslice_core)
   isoslice_test(power_diagram_test isoslice_core)
   isoslice_test(plm_test isoslice_core)
   isoslice_test(polyline_io_test isoslice_core)
