@@ -41,15 +41,16 @@ if(ISOSLICE_SANITIZE)
   target_link_options(isoslice_warnings INTERFACE -fsanitize=${_san})
 endif()
 # The fuzz build instruments every library of ours the way the targets are
-# (libFuzzer's coverage, ASan, UBSan with no recovery, libstdc++'s bounds
-# checks), so a finding deep in core/ or server/ is reported where it happens
+# (libFuzzer's coverage of our own code, tests/fuzz/coverage-ignorelist.txt;
+# ASan, UBSan with no recovery, libstdc++'s bounds checks), so a finding deep in core/ or server/ is reported where it happens
 # and guides the fuzzer; the targets add -fsanitize=fuzzer at link time
 # (tests/fuzz/CMakeLists.txt).
 if(ISOSLICE_FUZZ AND CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   target_compile_options(isoslice_warnings INTERFACE
     -g -fno-omit-frame-pointer -D_GLIBCXX_ASSERTIONS
     -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
-    -fsanitize-ignorelist=${_isoslice_ignorelist})
+    -fsanitize-ignorelist=${_isoslice_ignorelist}
+    -fsanitize-coverage-ignorelist=${PROJECT_SOURCE_DIR}/tests/fuzz/coverage-ignorelist.txt)
   target_link_options(isoslice_warnings INTERFACE -fsanitize=address,undefined)
 endif()
 

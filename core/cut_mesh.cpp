@@ -45,8 +45,11 @@ using FaceHandle = Cdt::Face_handle;
 // Curve points in one face above which they are inserted in spatial order
 // and the face gets no quality points.
 constexpr size_t kSortedInsertionPoints = 64;
-// Meetings of curve pieces allowed in such a face, on top of one per point.
+// Meetings of curve pieces allowed in such a face: this many, plus one per
+// kCurvePointsPerMeeting curve points (pieces that are right meet only at
+// saddles, a few times; each meeting of folded pieces costs exact arithmetic).
 constexpr size_t kMaxMeetingsBase = 64;
+constexpr size_t kCurvePointsPerMeeting = 8;
 
 /// How a global vertex's attributes derive from input vertices.
 struct Recipe {
@@ -382,7 +385,7 @@ CutResult cut_mesh(const TriangleMesh& mesh, const IsolineResult& isolines, cons
       // samples resolve) can meet quadratically often, each meeting a CGAL
       // vertex: minutes and gigabytes for one face. Such a face stops the cut.
       const size_t vertices_before_constraints = cdt.number_of_vertices();
-      const size_t max_meetings = kMaxMeetingsBase + face_curve_points;
+      const size_t max_meetings = kMaxMeetingsBase + face_curve_points / kCurvePointsPerMeeting;
       size_t curve_point = 0;
       for (uint32_t i = pb; i < pe; ++i) {
         const CurvePiece& piece = isolines.pieces[face_pieces[i]];

@@ -39,8 +39,9 @@
 // within rounding of a sharp corner) is triangulated in the reference
 // triangle instead, where they lie exactly on their edges
 // (stats.reference_frame_faces). A face whose pieces meet each other more
-// than once per curve point (plus 64), pieces folding over each other where
-// the samples do not resolve the field, stops the cut with LimitExceeded.
+// than 64 times plus once per 8 curve points, pieces folding over each other
+// where the samples do not resolve the field, stops the cut with
+// LimitExceeded.
 #pragma once
 
 #include <atomic>
