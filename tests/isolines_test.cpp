@@ -514,6 +514,28 @@ TEST(Isolines, BothFacesOfAnEdgeOrderACrossingAtASampleAlike) {
   for (const Polyline& p : r.polylines) EXPECT_TRUE(p.closed) << p.points.size() << " points";
 }
 
+TEST(Isolines, PlmFaceWithEveryBoundarySampleAtTheIsovalueMakesNoPiece) {
+  // core_fuzz: with every boundary sample at c, build_boundary has no sites
+  // and no item gaps, and plm_face indexed the empty gap table (found by the
+  // fuzz build's bounds checks; the sanitizer step runs this test with them).
+  TriangleMesh m;
+  m.positions = {-1, -1, -1, 1, -1, -1, 1, 1, 0.00390625};
+  m.triangles = {2, 0, 2, 1, 0, 0, 2, 1, 2, 0, 1, 0, 1, 0, 2};
+  const double c = 3.2626953125000003e+30;
+  VertexValuesOptions linear;
+  linear.interpolation = VertexValuesOptions::Interpolation::linear;
+  VertexValuesField field(m, {c, c, c}, {}, linear);
+  IsolineOptions opts;
+  opts.method = IsolineMethod::plm;
+  opts.plm_subdivisions = 12;
+  opts.hidden_search_reach = 0;
+  opts.tolerance = 0.1 * norm(bounding_box(m).hi - bounding_box(m).lo);
+  opts.keep_pieces = opts.edge_list = true;
+  IsolineResult r = extract_isolines(m, field, std::vector<double>{c}, opts);
+  EXPECT_TRUE(r.polylines.empty());
+  EXPECT_TRUE(r.pieces.empty());
+}
+
 TEST(Isolines, PointCapStopsTheToleranceModeBeforeItMakesThePoints) {
   TriangleMesh tri;
   tri.positions = {0, 0, 0, 1, 0, 0, 0, 1, 0};

@@ -40,6 +40,9 @@ void plm_face(const Extraction& ex, const IsoCrossings& cr, size_t f, double c, 
               std::span<const double> interior_values, FaceWork& w, FaceResult& out) {
   build_boundary(ex, cr, f, c, w);
   out.pieces.clear();
+  // Every boundary sample at c: no gap to map a chain's ends to (power_face
+  // makes no piece there either).
+  if (w.site_item.empty()) return;
   const int k = ex.opts.plm_subdivisions;
   std::vector<double> boundary;
   std::vector<uint32_t> node_gap;

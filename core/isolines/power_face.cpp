@@ -72,9 +72,11 @@ void build_boundary(const Extraction& ex, const IsoCrossings& cr, size_t f, doub
   const uint32_t m = static_cast<uint32_t>(w.site_item.size());
   w.events.clear();
   w.gap_event.clear();
+  w.item_gap.clear();
   // Every boundary sample within zero_tolerance of c (or none at all): no
-  // gap between sites to hold a crossing, so no event. Gaps are site
-  // indices, and m - 1 would wrap to kNone below.
+  // gap between sites to hold a crossing, so no event and no item gaps (the
+  // callers check site_item). Gaps are site indices, and m - 1 would wrap to
+  // kNone below.
   if (m == 0) return;
   w.item_gap.assign(w.items.size(), 0);
   uint32_t gap = m - 1;
