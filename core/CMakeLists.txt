@@ -39,6 +39,9 @@ add_library(isoslice_core STATIC
   power_diagram.cpp
   plm.cpp
   cut_mesh.cpp
+  cut/inputs.cpp
+  cut/face.cpp
+  cut/bands.cpp
 )
 target_link_libraries(isoslice_core PUBLIC isoslice_base PRIVATE CGAL::CGAL isoslice_warnings)
 
