@@ -7,6 +7,10 @@ add_library(isoslice_base STATIC
   allocator.cpp
   parallel.cpp
   mesh_io.cpp
+  mesh_io/obj.cpp
+  mesh_io/off.cpp
+  mesh_io/ply.cpp
+  mesh_io/stl.cpp
   shapes.cpp
   fields/expression.cpp
   fields/builtins.cpp
