@@ -103,9 +103,10 @@ void cut_face(const CutContext& cx, size_t f, FaceBlock& blk) {
   const Vec3 e2 = cross(nn, e1);
   auto to2 = [&](Vec3 q) { return Vec2{dot(q - p[0], e1), dot(q - p[0], e2)}; };
   const Vec2 q_metric[3] = {to2(p[0]), to2(p[1]), to2(p[2])};
-  // Barycentric weights of a point in 2D frame q (corner weights 0, 1, 2).
-  auto bary_in = [](const Vec2* q, Vec2 x) {
-    const double area2 = cross(q[1] - q[0], q[2] - q[0]);
+  const double area2_metric = cross(q_metric[1] - q_metric[0], q_metric[2] - q_metric[0]);
+  // Barycentric weights of a point in 2D frame q of doubled area area2
+  // (corner weights 0, 1, 2).
+  auto bary_in = [](const Vec2* q, double area2, Vec2 x) {
     double l1 = cross(x - q[0], q[2] - q[0]) / area2;
     double l2 = cross(q[1] - q[0], x - q[0]) / area2;
     return std::array<double, 3>{1 - l1 - l2, l1, l2};
@@ -122,7 +123,8 @@ void cut_face(const CutContext& cx, size_t f, FaceBlock& blk) {
   auto triangulate = [&](bool reference_frame) -> bool {
     static constexpr Vec2 kReference[3] = {{0, 0}, {1, 0}, {0, 1}};
     const Vec2* q = reference_frame ? kReference : q_metric;
-    auto bary = [&](Vec2 x) { return bary_in(q, x); };
+    const double area2 = reference_frame ? 1.0 : area2_metric;
+    auto bary = [&](Vec2 x) { return bary_in(q, area2, x); };
     // A crossing at s along edge k, exactly on the edge in the reference frame.
     auto edge_point = [&](int k, double s) {
       if (!reference_frame) return q[k] + s * (q[(k + 1) % 3] - q[k]);
@@ -210,7 +212,7 @@ void cut_face(const CutContext& cx, size_t f, FaceBlock& blk) {
       Vec2 x;
     };
     auto interior_point = [&](Vec3 x3) {
-      InteriorPoint ip{bary_in(q_metric, to2(x3)), x3, {}};
+      InteriorPoint ip{bary_in(q_metric, area2_metric, to2(x3)), x3, {}};
       auto& l = ip.l;
       const double m = opts.interior_margin;
       if (l[0] < m || l[1] < m || l[2] < m) {
